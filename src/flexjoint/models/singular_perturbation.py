@@ -1,0 +1,76 @@
+"""Singular perturbation split of section 3: mu, h0, eta, slow model (9), fast models (15), (17).
+
+The compiled :func:`h0_kernel` is what the controllers call; the Python
+functions around it serve tests, docs and users who want to plot the split.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .._linalg import solve_spd
+
+
+@njit(cache=True)
+def h0_kernel(M, MJ, J, u_s, CqG, out, w1, w2, L):
+    """Desired elastic torque on the slow manifold, eq. (13) with mu = 0 (SPEC section 2).
+
+    h0 = M (M + J)^-1 u_s + J (M + J)^-1 (C q' + G); ``MJ`` = M + J, ``CqG`` = C q' + G.
+    ``w1``, ``w2``, ``L`` are work arrays.
+    """
+    n = M.shape[0]
+    solve_spd(MJ, u_s, w1, L)
+    solve_spd(MJ, CqG, w2, L)
+    for i in range(n):
+        acc = J[i] * w2[i]
+        for j in range(n):
+            acc += M[i, j] * w1[j]
+        out[i] = acc
+
+
+def mu(K) -> float:
+    """Perturbation parameter mu = 1/k, eqs. (4) and (8), K = k I (k = the smallest stiffness)."""
+    return 1.0 / float(np.min(np.asarray(K, float)))
+
+
+def h0(model, q, qd, u_s, J=None, P=None) -> np.ndarray:
+    """Desired elastic torque h0(q, q', u_s) of eq. (13) at mu = 0, for ``model`` at P."""
+    J = np.asarray(model.J if J is None else J, float)
+    M = model.M(q, P)
+    MJ = M + np.diag(J)
+    CqG = model.Cv(q, qd, qd, P) + model.G(q, P)
+    return M @ np.linalg.solve(MJ, np.asarray(u_s, float)) + J * np.linalg.solve(MJ, CqG)
+
+
+def eta(h0_value, Z) -> np.ndarray:
+    """Elastic torque error eta = h0 - Z, eq. (14)."""
+    return np.asarray(h0_value, float) - np.asarray(Z, float)
+
+
+def slow_qdd(model, q, qd, u_s, J=None, w=None, P=None) -> np.ndarray:
+    """Slow subsystem (9) / (26): q'' = (M + J)^-1 (u_s - C q' - G - w)."""
+    J = np.asarray(model.J if J is None else J, float)
+    w = np.zeros(model.n) if w is None else np.asarray(w, float)
+    MJ = model.M(q, P) + np.diag(J)
+    return np.linalg.solve(MJ, np.asarray(u_s, float) - model.Cv(q, qd, qd, P) - model.G(q, P) - w)
+
+
+def fast_eta_dd(model, q, eta_value, u_f, K, J=None, P=None) -> np.ndarray:
+    """Fast subsystem (15): eta'' = mu^-1 ( -(J^-1 + M^-1) eta - J^-1 u_f )."""
+    J = np.asarray(model.J if J is None else J, float)
+    A = np.diag(1.0 / J) + np.linalg.inv(model.M(q, P))
+    return (-(A @ np.asarray(eta_value, float)) - np.asarray(u_f, float) / J) / mu(K)
+
+
+def fast_Z_dd(model, q, Z, u_f_star, K, J=None, P=None) -> np.ndarray:
+    """Reshaped fast subsystem (17): Z'' = mu^-1 ( -(J^-1 + M^-1) Z - J^-1 u_f* )."""
+    return fast_eta_dd(model, q, Z, u_f_star, K, J, P)
+
+
+def fast_gains_from_kp_kv(model, q, K, kp, kv, J=None, P=None):
+    """K_P = J mu k_p - J (J^-1 + M^-1), K_D = J mu k_v of eq. (40), at M(q) (P = estimate)."""
+    J = np.asarray(model.J if J is None else J, float)
+    m = mu(K)
+    KP = np.diag(J * m * np.asarray(kp, float)) - np.eye(model.n) - np.diag(J) @ np.linalg.inv(model.M(q, P))
+    KD = np.diag(J * m * np.asarray(kv, float))
+    return KP, KD

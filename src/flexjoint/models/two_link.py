@@ -1,0 +1,96 @@
+"""The two-link arm of the paper's section 6 and the RigidModel it is an instance of.
+
+Where each number comes from:
+
+- M, C, G structure and the parameter vector P = (p1..p5): paper section 6;
+  G as SPEC section 1 reads it (the seed's G is garbled).
+- P = (2.90, 0.76, 0.87, 3.04, 0.87): not given by the paper; the standard
+  values of this parameterisation (Jinkun Liu's robot-control texts), as
+  SPEC section 1 fixes them.
+- J = diag(0.1, 0.1), g = 9.81: paper section 6.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .rigid import TWO_LINK, rigid_C, rigid_Cv, rigid_G, rigid_M, rigid_potential, rigid_Y
+
+#: Section-6 parameter vector (SPEC section 1, Jinkun Liu's texts).
+P_SECTION6 = (2.90, 0.76, 0.87, 3.04, 0.87)
+#: Motor inertias of section 6 (kg m^2).
+J_SECTION6 = (0.1, 0.1)
+#: Gravity of section 6 (m/s^2).
+G_SECTION6 = 9.81
+
+
+@dataclass(frozen=True)
+class RigidModel:
+    """Rigid link dynamics M(q) q'' + C(q, q') q' + G(q), linear in P (Property 3).
+
+    ``kind`` selects the compiled kernels (models/rigid.py); ``P`` are the
+    identifiable parameters, ``mc`` the constants that are not estimated.
+    ``J`` is the default motor inertia of this robot.
+    """
+
+    kind: int
+    n: int
+    P: tuple[float, ...]
+    mc: tuple[float, ...]
+    J: tuple[float, ...]
+    name: str
+
+    @property
+    def n_par(self) -> int:
+        return len(self.P)
+
+    def with_P(self, P) -> "RigidModel":
+        P = tuple(float(v) for v in P)
+        if len(P) != self.n_par:
+            raise ValueError(f"plant.P: needs {self.n_par} entries, got {len(P)}")
+        return RigidModel(self.kind, self.n, P, self.mc, self.J, self.name)
+
+    # Python-side evaluation (tests, docs, users); the kernels do the work.
+    def M(self, q, P=None) -> np.ndarray:
+        out = np.zeros((self.n, self.n))
+        rigid_M(self.kind, self._P(P), np.asarray(q, float), out)
+        return out
+
+    def C(self, q, qd, P=None) -> np.ndarray:
+        out = np.zeros((self.n, self.n))
+        rigid_C(self.kind, self._P(P), np.asarray(q, float), np.asarray(qd, float), out)
+        return out
+
+    def Cv(self, q, qd, v, P=None) -> np.ndarray:
+        out = np.zeros(self.n)
+        rigid_Cv(self.kind, self._P(P), np.asarray(q, float), np.asarray(qd, float),
+                 np.asarray(v, float), out)
+        return out
+
+    def G(self, q, P=None) -> np.ndarray:
+        out = np.zeros(self.n)
+        rigid_G(self.kind, self._P(P), np.asarray(self.mc, float), np.asarray(q, float), out)
+        return out
+
+    def Y(self, q, qd, beta, alpha) -> np.ndarray:
+        """Regressor of eq. (31): Y P = M alpha + C(q, q') beta + G."""
+        out = np.zeros((self.n, self.n_par))
+        rigid_Y(self.kind, np.asarray(self.mc, float), np.asarray(q, float), np.asarray(qd, float),
+                np.asarray(beta, float), np.asarray(alpha, float), out)
+        return out
+
+    def potential(self, q, P=None) -> float:
+        return float(rigid_potential(self.kind, self._P(P), np.asarray(self.mc, float),
+                                     np.asarray(q, float)))
+
+    def _P(self, P):
+        return np.asarray(self.P if P is None else P, float)
+
+
+def two_link(P=P_SECTION6, g: float = G_SECTION6, J=J_SECTION6) -> RigidModel:
+    """The two-link arm of section 6 (ref. [23] of the paper)."""
+    P = tuple(float(v) for v in P)
+    if len(P) != 5:
+        raise ValueError(f"plant.P: the two-link model needs 5 parameters, got {len(P)}")
+    return RigidModel(TWO_LINK, 2, P, (float(g),), tuple(float(v) for v in J), "two-link (section 6)")

@@ -1,0 +1,132 @@
+"""SimResult: one rich object with named signals (after python-control's TimeResponseData)."""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..controllers.laws import SIGNALS
+
+
+class DivergenceError(RuntimeError):
+    """The closed loop blew up; carries the time, the signal and the partial result."""
+
+    def __init__(self, t: float, signal: str, value: float, result: "SimResult | None" = None):
+        what = "non-finite" if not np.isfinite(value) else f"|{signal}| = {abs(value):.3g} beyond the blow-up limit"
+        super().__init__(f"simulation diverged at t = {t:.6g} s: {signal} is {what} (value {value:.6g})")
+        self.t = t
+        self.signal = signal
+        self.value = value
+        self.result = result
+
+
+def state_names(n: int, n_par: int) -> list[str]:
+    names = []
+    for block in ("q", "theta", "qdot", "thetadot"):
+        names += [f"{block}[{i}]" for i in range(n)]
+    names += [f"y1[{i}]" for i in range(n)] + [f"y2[{i}]" for i in range(n)]
+    names += [f"P_hat[{j}]" for j in range(n_par)] + [f"d_hat[{j}]" for j in range(3)]
+    return names
+
+
+@dataclass
+class SimResult:
+    """Time histories of one closed-loop run.
+
+    ``x`` holds the true plant state (q, theta, q', theta') and the controller
+    state (y1, y2, P_hat, d_hat); ``signals`` the law's signals (s, eta, h0,
+    u_s, u_f, v1, v2, e, Z, Phi), each (len(t), n).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    tau_d: np.ndarray
+    q_d: np.ndarray
+    signals: dict
+    n: int
+    n_par: int
+    controller: str
+    settings: dict = field(default_factory=dict)
+
+    # ---- named views
+    @property
+    def q(self):
+        return self.x[:, 0:self.n]
+
+    @property
+    def theta(self):
+        return self.x[:, self.n:2 * self.n]
+
+    @property
+    def qdot(self):
+        return self.x[:, 2 * self.n:3 * self.n]
+
+    @property
+    def thetadot(self):
+        return self.x[:, 3 * self.n:4 * self.n]
+
+    @property
+    def xc(self):
+        return self.x[:, 4 * self.n:]
+
+    @property
+    def y1(self):
+        return self.xc[:, 0:self.n]
+
+    @property
+    def y2(self):
+        return self.xc[:, self.n:2 * self.n]
+
+    @property
+    def P_hat(self):
+        return self.xc[:, 2 * self.n:2 * self.n + self.n_par]
+
+    @property
+    def d_hat(self):
+        return self.xc[:, 2 * self.n + self.n_par:]
+
+    @property
+    def e(self):
+        """True tracking error q_d - q."""
+        return self.q_d - self.q
+
+    def columns(self) -> dict:
+        """Every recorded signal as named 1-D columns."""
+        cols = {"t": self.t}
+        for name, col in zip(state_names(self.n, self.n_par), self.x.T):
+            cols[name] = col
+        for i in range(self.n):
+            cols[f"q_d[{i}]"] = self.q_d[:, i]
+            cols[f"u[{i}]"] = self.u[:, i]
+            cols[f"tau_d[{i}]"] = self.tau_d[:, i]
+        for name in SIGNALS:
+            for i in range(self.n):
+                cols[f"{name}[{i}]"] = self.signals[name][:, i]
+        return cols
+
+    def to_pandas(self):
+        import pandas as pd
+        return pd.DataFrame(self.columns()).set_index("t")
+
+    def to_csv(self, path) -> None:
+        cols = self.columns()
+        header = ",".join(cols)
+        np.savetxt(path, np.column_stack(list(cols.values())), delimiter=",", header=header, comments="")
+
+    def to_npz(self, path) -> None:
+        np.savez_compressed(path, t=self.t, x=self.x, u=self.u, tau_d=self.tau_d, q_d=self.q_d,
+                            settings=json.dumps(self.settings),
+                            **{f"sig_{k}": v for k, v in self.signals.items()})
+
+    @classmethod
+    def from_npz(cls, path) -> "SimResult":
+        d = np.load(Path(path), allow_pickle=False)
+        settings = json.loads(str(d["settings"]))
+        sig = {k[4:]: d[k] for k in d.files if k.startswith("sig_")}
+        n = d["u"].shape[1]
+        n_par = d["x"].shape[1] - 4 * n - 2 * n - 3
+        return cls(d["t"], d["x"], d["u"], d["tau_d"], d["q_d"], sig, n, n_par,
+                   settings.get("controller", {}).get("controller", "?"), settings)

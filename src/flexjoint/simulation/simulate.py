@@ -1,0 +1,75 @@
+"""simulate(): one closed-loop run of a plant, a control law, a reference and a disturbance."""
+from __future__ import annotations
+
+import numpy as np
+
+from .._scratch import make_scratch
+from ..controllers.laws import N_SIGNALS, SIGNALS
+from .disturbance import Disturbance
+from .engine import STATUS_OK, initial_controller_state, n_records, rk4_run, time_grid
+from .result import DivergenceError, SimResult, state_names
+
+#: Any state beyond this magnitude counts as a blow-up (rad, rad/s, Nm estimates).
+BLOWUP = 1.0e6
+
+
+def simulate(plant, controller, reference, disturbance: Disturbance | None = None, *, T: float = 3.0,
+             dt: float = 1e-4, x0=None, record_every: int = 1, blowup: float = BLOWUP,
+             settings: dict | None = None) -> SimResult:
+    """Run the closed loop from t = 0 to T with RK4 steps no longer than ``dt``.
+
+    x0: plant state (q, theta, q', theta'); default the rest state held against
+    gravity at q(0) = 0 (SPEC section 1).  The controller state is reset from
+    the first measurement.  Raises :class:`DivergenceError` on blow-up.
+    """
+    n = plant.n
+    if not (np.isfinite(T) and T > 0):
+        raise ValueError(f"simulation.T: must be a positive duration in s, got {T}")
+    if not (np.isfinite(dt) and 0 < dt <= T):
+        raise ValueError(f"simulation.dt: must be in (0, T = {T}] s, got {dt}")
+    if int(record_every) != record_every or record_every < 1:
+        raise ValueError(f"simulation.record_every: must be a positive integer, got {record_every}")
+    if reference.n != n:
+        raise ValueError(f"reference: has {reference.n} joints, the plant has {n}")
+    disturbance = disturbance or Disturbance(n=n)
+    if disturbance.n != n:
+        raise ValueError(f"disturbance: has {disturbance.n} joints, the plant has {n}")
+    pk = plant.kernel()
+    lk = controller.kernel(plant)
+    rk = reference.kernel()
+    xp0 = plant.rest_state(np.zeros(n)) if x0 is None else np.asarray(x0, float)
+    if xp0.shape != (4 * n,):
+        raise ValueError(f"simulation.x0: needs {4 * n} entries (q, theta, q', theta'), got {xp0.shape}")
+    xc0 = initial_controller_state(pk, lk, rk, xp0)
+    x0_full = np.concatenate([xp0, xc0])
+
+    bounds, steps = time_grid(T, dt, disturbance.edges(T))
+    levels = np.array([disturbance.level(0.5 * (a + b)) for a, b in zip(bounds[:-1], bounds[1:])])
+    sa, sw, sp = disturbance.sine_arrays()
+    N = int(steps.sum())
+    R = n_records(N, int(record_every))
+    nx = x0_full.size
+    T_out = np.zeros(R)
+    X_out = np.zeros((R, nx))
+    U_out = np.zeros((R, n))
+    S_out = np.zeros((R, N_SIGNALS * n))
+    TAU_out = np.zeros((R, n))
+    QD_out = np.zeros((R, n))
+    ws = make_scratch(n, lk.n_par)
+    status, k, idx, r = rk4_run(pk, lk, rk, bounds, steps, levels, sa, sw, sp, x0_full, int(record_every),
+                                float(blowup), T_out, X_out, U_out, S_out, TAU_out, QD_out, ws)
+    info = dict(settings or {})
+    info.setdefault("controller", controller.settings())
+    info.setdefault("simulation", {"T": T, "dt": dt, "steps": N, "record_every": record_every,
+                                   "segments": bounds.tolist()})
+
+    def build(rows):
+        sig = {name: S_out[:rows, i * n:(i + 1) * n] for i, name in enumerate(SIGNALS)}
+        return SimResult(T_out[:rows], X_out[:rows], U_out[:rows], TAU_out[:rows], QD_out[:rows], sig,
+                         n, lk.n_par, controller.name, info)
+
+    if status != STATUS_OK:
+        names = state_names(n, lk.n_par)
+        partial = build(r)
+        raise DivergenceError(float(T_out[r]), names[idx], float(X_out[r, idx]), partial)
+    return build(r)
