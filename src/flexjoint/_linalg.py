@@ -3,10 +3,10 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from ._jit import njit
 
 
-@njit(cache=True)
+@njit
 def solve_spd(A, b, out, L):
     """Solve A x = b for symmetric positive definite A (n x n); x -> ``out``.
 
@@ -43,7 +43,7 @@ def solve_spd(A, b, out, L):
         out[i] = acc / L[i, i]
 
 
-@njit(cache=True)
+@njit
 def matvec(A, x, out):
     """out = A x (out must not alias x)."""
     n = A.shape[0]
@@ -55,7 +55,7 @@ def matvec(A, x, out):
         out[i] = acc
 
 
-@njit(cache=True)
+@njit
 def norm(x):
     """Euclidean norm."""
     acc = 0.0
@@ -64,7 +64,7 @@ def norm(x):
     return math.sqrt(acc)
 
 
-@njit(cache=True)
+@njit
 def sign(x):
     """sign() of eq. (35): 1, 0 or -1."""
     if x > 0.0:

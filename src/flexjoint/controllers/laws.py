@@ -6,7 +6,8 @@ engine integrates that state together with the plant, and the standalone
 :class:`flexjoint.controllers.Controller` advances it one sample at a time.
 
 Controller state  xc = (y1 [n], y2 [n], P_hat [n_par], d_hat [3])
-  y1, y2: filter states of (38) on e and (41) on eta (unused by RAC).
+  y1, y2: filter states of (38) on e and (41) on eta (RAC: y1 unused; y2 the
+  h0 filter when h0dot = 'filter', unused otherwise).
 Signals  sig = (s, eta, h0, u_s, u_f, v1, v2, e, Z, Phi), n each.
   For RAC v1 is the measured e' and v2 the eta' it uses.
 """
@@ -15,7 +16,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from .._jit import njit
 
 from .._linalg import norm, sign, solve_spd
 from ..filters.differential import filter_derivative, filter_initial_state, filter_output
@@ -34,8 +35,9 @@ REGRESSOR_STANDARD = 1
 # fast gains (SPEC section 5)
 FAST_CONSTANT = 0
 FAST_COMPUTED = 1
-# eta' of RAC (SPEC section 6)
+# eta' of RAC (SPEC section 6): h0' taken as zero, or h0 differentiated by a filter (19)-(21)
 H0DOT_ZERO = 0
+H0DOT_FILTER = 1
 
 SIGNALS = ("s", "eta", "h0", "u_s", "u_f", "v1", "v2", "e", "Z", "Phi")
 N_SIGNALS = len(SIGNALS)
@@ -84,7 +86,7 @@ def state_size(n: int, n_par: int) -> int:
     return 2 * n + n_par + 3
 
 
-@njit(cache=True)
+@njit
 def law_eval(lk, xc, q, th, qd, thd, qdes, qdes_d, qdes_dd, u, dxc, sig, ws):
     """Torque u, controller-state derivative dxc and signals sig at one instant.
 
@@ -194,6 +196,11 @@ def law_eval(lk, xc, q, th, qd, thd, qdes, qdes_d, qdes_dd, u, dxc, sig, ws):
         filter_output(y2, lk.B2, eta, v2)                       # eqs. (21), (41): v2 ~ eta'
         for i in range(n):
             deta[i] = v2[i]
+    elif lk.h0dot == H0DOT_FILTER:
+        filter_output(y2, lk.B2, h0, v2)                        # v2 ~ h0' by (19)-(21)
+        for i in range(n):
+            deta[i] = v2[i] - lk.K[i] * (thd[i] - qd[i])        # eta' = h0' - Z'
+            v2[i] = deta[i]
     else:
         for i in range(n):
             deta[i] = -lk.K[i] * (thd[i] - qd[i])               # h0' = 0: eta' = -Z'
@@ -216,8 +223,11 @@ def law_eval(lk, xc, q, th, qd, thd, qdes, qdes_d, qdes_dd, u, dxc, sig, ws):
         filter_derivative(y1, lk.A1, lk.B1, e, dxc[0:n])        # eq. (20) for (38)
         filter_derivative(y2, lk.A2, lk.B2, eta, dxc[n:2 * n])  # eq. (20) for (41)
     else:
-        for i in range(2 * n):
+        for i in range(n):
             dxc[i] = 0.0
+            dxc[n + i] = 0.0
+        if lk.h0dot == H0DOT_FILTER:
+            filter_derivative(y2, lk.A2, lk.B2, h0, dxc[n:2 * n])  # eq. (20) on h0
     if lk.regressor == REGRESSOR_IMPROVED:
         for i in range(n):
             alpha[i] = qr_dd[i] + lk.lam_c * s[i]               # Y(q, q', q_r', q_r'' + lc s), eq. (31)
@@ -245,7 +255,7 @@ def law_eval(lk, xc, q, th, qd, thd, qdes, qdes_d, qdes_dd, u, dxc, sig, ws):
             dxc[o + j] = (f[j] * ns * ns - lk.a[j] * dh[j]) / lk.Gamma_d[j]  # eq. (37) / (68)
 
 
-@njit(cache=True)
+@njit
 def law_initial_state(lk, q, th, qd, thd, qdes, qdes_d, qdes_dd, xc, u, dxc, sig, ws):
     """Controller state at the first measurement (SPEC section 3's filter initialisations).
 
@@ -264,8 +274,14 @@ def law_initial_state(lk, q, th, qd, thd, qdes, qdes_d, qdes_dd, xc, u, dxc, sig
     for j in range(3):
         xc[2 * n + npar + j] = lk.d_hat0[j]
     law_eval(lk, xc, q, th, qd, thd, qdes, qdes_d, qdes_dd, u, dxc, sig, ws)
-    eta0 = sig[n:2 * n].copy()
-    filter_initial_state(lk.init2, lk.B2, eta0, xc[n:2 * n])
-    if lk.kind != RAOFTC:
-        for i in range(2 * n):
-            xc[i] = 0.0                                         # RAC has no filters
+    if lk.kind == RAOFTC:
+        eta0 = sig[n:2 * n].copy()
+        filter_initial_state(lk.init2, lk.B2, eta0, xc[n:2 * n])
+    else:
+        for i in range(n):
+            xc[i] = 0.0                                         # RAC has no link filter
+        h00 = sig[2 * n:3 * n].copy()
+        filter_initial_state(lk.init2, lk.B2, h00, xc[n:2 * n])  # h0 filter (h0dot = 'filter' only)
+        if lk.h0dot != H0DOT_FILTER:
+            for i in range(n):
+                xc[n + i] = 0.0

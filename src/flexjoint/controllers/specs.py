@@ -19,7 +19,7 @@ from . import laws
 READINGS = {"paper": laws.READING_PAPER, "implementable": laws.READING_IMPLEMENTABLE}
 REGRESSORS = {"improved": laws.REGRESSOR_IMPROVED, "standard": laws.REGRESSOR_STANDARD}
 FAST_GAINS = {"constant": laws.FAST_CONSTANT, "computed": laws.FAST_COMPUTED}
-H0DOT = {"zero": laws.H0DOT_ZERO}
+H0DOT = {"zero": laws.H0DOT_ZERO, "filter": laws.H0DOT_FILTER}
 
 
 def _vec(label, value, size, positive=True, allow_zero=False):
@@ -169,11 +169,14 @@ class RAC(_LawSpec):
     """Robust adaptive baseline of section 6, eqs. (66)-(69) (the paper's ref. [23]).
 
     Full-state: reads q' and theta' exactly.  M_hat in (66) is read as M_hat + J
-    (as for the slow subsystem (9)); eta' = -K (theta' - q') (h0' taken as zero).
+    (as for the slow subsystem (9)).  h0dot: ``zero`` (default, SPEC section 6):
+    eta' = -K (theta' - q'); ``filter``: h0' from a differential filter (19)-(21)
+    of bandwidth ``h0_filter`` (the continuous-time form of SPEC's backward difference).
     """
 
     regressor: str = "standard"
     h0dot: str = "zero"
+    h0_filter: float = 1000.0
 
     name = "RAC"
     kind = laws.RAC
@@ -181,8 +184,9 @@ class RAC(_LawSpec):
 
     def _specific(self, n, n_par):
         one = np.ones(n)
+        hf = _vec("controller.h0_filter", self.h0_filter, n)
         return dict(
-            lam_c=1.0, m1=1.0, l1=1.0, A1=one, B1=one, A2=one, B2=one, kp=np.zeros(n), kv=np.zeros(n),
+            lam_c=1.0, m1=1.0, l1=1.0, A1=one, B1=one, A2=hf, B2=hf.copy(), kp=np.zeros(n), kv=np.zeros(n),
             fast_gains=laws.FAST_CONSTANT, reading=laws.READING_IMPLEMENTABLE,
             regressor=_choice("controller.regressor", self.regressor, REGRESSORS),
             sigma=0.0, init1=0, init2=0, h0dot=_choice("controller.h0dot", self.h0dot, H0DOT),

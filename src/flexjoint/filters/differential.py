@@ -13,7 +13,7 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from .._jit import njit
 
 #: Filter initialisation codes used by the kernels.
 INIT_BUMPLESS = 0
@@ -21,21 +21,21 @@ INIT_ZERO = 1
 INIT_CODES = {"bumpless": INIT_BUMPLESS, "zero": INIT_ZERO}
 
 
-@njit(cache=True)
+@njit
 def filter_output(y, B, xbar, out):
     """v = y + B xbar, eq. (21) (A, B diagonal, stored as vectors)."""
     for i in range(y.shape[0]):
         out[i] = y[i] + B[i] * xbar[i]
 
 
-@njit(cache=True)
+@njit
 def filter_derivative(y, A, B, xbar, out):
     """y' = -A y - A B xbar, eq. (20)."""
     for i in range(y.shape[0]):
         out[i] = -A[i] * y[i] - A[i] * B[i] * xbar[i]
 
 
-@njit(cache=True)
+@njit
 def filter_initial_state(init, B, xbar0, out):
     """y(0) for ``init`` = INIT_BUMPLESS (v(0) = 0) or INIT_ZERO (y(0) = 0)."""
     for i in range(out.shape[0]):

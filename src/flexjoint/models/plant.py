@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from .._jit import njit
 
 from .._linalg import solve_spd
 from .rigid import rigid_Cv, rigid_G, rigid_M, rigid_potential
@@ -99,7 +99,7 @@ class FlexibleJointPlant:
         return plant_energy(self.kernel(), np.asarray(x, float))
 
 
-@njit(cache=True)
+@njit
 def plant_rhs(pk, x, u, tau_d, dx, ws):
     """Right-hand side of eqs. (1)-(3) with w = -tau_d (22); writes dx.
 
@@ -128,7 +128,7 @@ def plant_rhs(pk, x, u, tau_d, dx, ws):
         dx[2 * n + i] = ws.pd[i]
 
 
-@njit(cache=True)
+@njit
 def plant_energy(pk, x):
     """1/2 q'^T M q' + 1/2 theta'^T J theta' + 1/2 (theta-q)^T K (theta-q) + U(q)."""
     n = pk.n

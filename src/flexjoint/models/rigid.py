@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from .._jit import njit
 
 #: kind id of the two-link arm of the paper's section 6 (ref. [23]).
 TWO_LINK = 0
@@ -23,7 +23,7 @@ TWO_LINK = 0
 # Two-link arm of section 6 (SPEC section 1 fixes the garbled G).
 # P = (p1, p2, p3, p4, p5), mc = (g,)
 # --------------------------------------------------------------------------
-@njit(cache=True)
+@njit
 def two_link_M(P, q, out):
     """Inertia matrix M(q) of section 6."""
     c2 = math.cos(q[1])
@@ -33,7 +33,7 @@ def two_link_M(P, q, out):
     out[1, 1] = P[1]
 
 
-@njit(cache=True)
+@njit
 def two_link_Cv(P, q, qd, v, out):
     """Centripetal-Coriolis term C(q, q') v of section 6."""
     s2 = math.sin(q[1])
@@ -42,7 +42,7 @@ def two_link_Cv(P, q, qd, v, out):
     out[1] = p3 * qd[0] * s2 * v[0]
 
 
-@njit(cache=True)
+@njit
 def two_link_C(P, q, qd, out):
     """Centripetal-Coriolis matrix C(q, q') of section 6."""
     s2 = math.sin(q[1])
@@ -53,7 +53,7 @@ def two_link_C(P, q, qd, out):
     out[1, 1] = 0.0
 
 
-@njit(cache=True)
+@njit
 def two_link_G(P, mc, q, out):
     """Gravity vector G(q); SPEC section 1 (the seed's G is garbled)."""
     g = mc[0]
@@ -62,7 +62,7 @@ def two_link_G(P, mc, q, out):
     out[1] = P[4] * g * c12
 
 
-@njit(cache=True)
+@njit
 def two_link_Y(mc, q, qd, beta, alpha, out):
     """Regressor of eqs. (31)-(32): Y(q, q', beta, alpha) P = M alpha + C(q, q') beta + G.
 
@@ -87,7 +87,7 @@ def two_link_Y(mc, q, qd, beta, alpha, out):
     out[1, 4] = g12
 
 
-@njit(cache=True)
+@njit
 def two_link_potential(P, mc, q):
     """Gravity potential U(q) with G = dU/dq (used by the energy test and docs)."""
     g = mc[0]
@@ -97,7 +97,7 @@ def two_link_potential(P, mc, q):
 # --------------------------------------------------------------------------
 # Dispatchers: one branch per robot kind.
 # --------------------------------------------------------------------------
-@njit(cache=True)
+@njit
 def rigid_M(kind, P, q, out):
     """M(q) of robot ``kind`` (Property 1: symmetric positive definite)."""
     if kind == TWO_LINK:
@@ -106,7 +106,7 @@ def rigid_M(kind, P, q, out):
         raise ValueError("unknown rigid model kind")
 
 
-@njit(cache=True)
+@njit
 def rigid_Cv(kind, P, q, qd, v, out):
     """C(q, q') v of robot ``kind``."""
     if kind == TWO_LINK:
@@ -115,7 +115,7 @@ def rigid_Cv(kind, P, q, qd, v, out):
         raise ValueError("unknown rigid model kind")
 
 
-@njit(cache=True)
+@njit
 def rigid_C(kind, P, q, qd, out):
     """C(q, q') of robot ``kind`` (Property 2: M' - 2C skew-symmetric)."""
     if kind == TWO_LINK:
@@ -124,7 +124,7 @@ def rigid_C(kind, P, q, qd, out):
         raise ValueError("unknown rigid model kind")
 
 
-@njit(cache=True)
+@njit
 def rigid_G(kind, P, mc, q, out):
     """G(q) of robot ``kind``."""
     if kind == TWO_LINK:
@@ -133,7 +133,7 @@ def rigid_G(kind, P, mc, q, out):
         raise ValueError("unknown rigid model kind")
 
 
-@njit(cache=True)
+@njit
 def rigid_Y(kind, mc, q, qd, beta, alpha, out):
     """Regressor Y(q, q', beta, alpha) of robot ``kind`` (Property 3, eq. (31))."""
     if kind == TWO_LINK:
@@ -142,7 +142,7 @@ def rigid_Y(kind, mc, q, qd, beta, alpha, out):
         raise ValueError("unknown rigid model kind")
 
 
-@njit(cache=True)
+@njit
 def rigid_potential(kind, P, mc, q):
     """Gravity potential of robot ``kind``."""
     if kind == TWO_LINK:

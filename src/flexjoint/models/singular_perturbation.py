@@ -6,12 +6,12 @@ functions around it serve tests, docs and users who want to plot the split.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from .._jit import njit
 
 from .._linalg import solve_spd
 
 
-@njit(cache=True)
+@njit
 def h0_kernel(M, MJ, J, u_s, CqG, out, w1, w2, L):
     """Desired elastic torque on the slow manifold, eq. (13) with mu = 0 (SPEC section 2).
 

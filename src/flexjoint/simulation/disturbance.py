@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
+from .._jit import njit
 
 
 @dataclass(frozen=True)
@@ -66,7 +66,7 @@ class Disturbance:
         return self.level(t) + a * np.sin(w * t + ph)
 
 
-@njit(cache=True)
+@njit
 def disturbance_eval(levels, seg, sine_a, sine_w, sine_ph, t, out):
     """tau_d(t) on segment ``seg``: that segment's constant level plus the sine."""
     for i in range(out.shape[0]):

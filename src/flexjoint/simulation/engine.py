@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from .._jit import njit
 
 from .._scratch import make_scratch
 from ..controllers.laws import N_SIGNALS, law_eval, law_initial_state, state_size
@@ -23,7 +23,7 @@ STATUS_OK = 0
 STATUS_DIVERGED = 1
 
 
-@njit(cache=True)
+@njit
 def closed_loop_rhs(t, x, seg, pk, lk, rk, levels, sa, sw, sp, dx, sig, ws):
     """d/dt of (plant state, controller state) at time t on disturbance segment ``seg``."""
     n = pk.n
@@ -41,7 +41,7 @@ def closed_loop_rhs(t, x, seg, pk, lk, rk, levels, sa, sw, sp, dx, sig, ws):
     plant_rhs(pk, x[0:4 * n], ws.u, ws.tau_d, dx[0:4 * n], ws)
 
 
-@njit(cache=True)
+@njit
 def _record(r, t, x, sig, ws, T_out, X_out, U_out, S_out, TAU_out, QD_out):
     T_out[r] = t
     for i in range(x.shape[0]):
@@ -54,7 +54,7 @@ def _record(r, t, x, sig, ws, T_out, X_out, U_out, S_out, TAU_out, QD_out):
         S_out[r, i] = sig[i]
 
 
-@njit(cache=True)
+@njit
 def rk4_run(pk, lk, rk, bounds, steps, levels, sa, sw, sp, x0, record_every, blowup,
             T_out, X_out, U_out, S_out, TAU_out, QD_out, ws):
     """Integrate the closed loop; returns (status, step of failure, state index, rows recorded)."""

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from .._jit import njit
 
 
 class RefKernel(NamedTuple):
@@ -16,7 +16,7 @@ class RefKernel(NamedTuple):
     offset: np.ndarray  # (n,)
 
 
-@njit(cache=True)
+@njit
 def reference_eval(rk, t, qd, qd_d, qd_dd):
     """q_d,i(t) = offset_i + sum_m amp_im sin(omega_im t + phase_im) and its two derivatives."""
     n = rk.amp.shape[0]

@@ -1,0 +1,47 @@
+"""The package's one JIT decorator: numba.njit(cache=True), with a cache that cannot go stale.
+
+numba keys a cached function on its own file's time stamp only, so a change
+in a kernel that another file's kernel calls would leave the caller's cached
+machine code stale.  We therefore keep the cache in a folder named by a hash
+of the whole package's source: any change to any file gives a fresh cache.
+The folder is under $NUMBA_CACHE_DIR when that is set, else under
+$XDG_CACHE_HOME (or ~/.cache) /flexjoint.  ``NUMBA_DISABLE_JIT=1`` runs the
+same functions as plain Python.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+import numba
+
+_PKG = Path(__file__).resolve().parent
+
+
+def _source_hash() -> str:
+    h = hashlib.sha1(numba.__version__.encode())
+    for p in sorted(_PKG.rglob("*.py")):
+        h.update(p.relative_to(_PKG).as_posix().encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def cache_dir() -> Path:
+    """Where the compiled kernels of this exact source are cached."""
+    base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "flexjoint")
+    return Path(base) / f"numba-{_source_hash()}"
+
+
+CACHE_DIR = str(cache_dir())
+
+
+def njit(fn):
+    """numba.njit(cache=True) into :data:`CACHE_DIR` (the setting is restored afterwards)."""
+    old = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = CACHE_DIR
+    try:
+        return numba.njit(cache=True)(fn)
+    finally:
+        numba.config.CACHE_DIR = old

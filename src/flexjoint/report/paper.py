@@ -1,0 +1,85 @@
+"""`flexjoint paper`: reproduce section 6 and write Table I, metrics JSON and Figs. 3-6."""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..metrics.table1 import table1_metrics, to_jsonable
+from ..scenarios.paper import PAPER_CLAIMS, PAPER_TABLE1, PaperScenario
+from ..simulation.simulate import simulate
+from .figures import paper_figures
+from .table1 import table1_csv, table1_markdown, table1_rows
+
+
+def run_paper(scenario: PaperScenario = PaperScenario(), progress=None) -> dict:
+    """Run the three controllers on the section-6 scenario; returns results, metrics and timings."""
+    plant = scenario.plant()
+    ref = scenario.reference()
+    dist = scenario.disturbance()
+    amp = ref.peak_amplitude()
+    results, metrics, wall = {}, {}, {}
+    ctrls = scenario.controllers()
+    for k, (name, spec) in enumerate(ctrls.items()):
+        if progress:
+            progress(f"[{k + 1}/{len(ctrls)}] simulating {name} (T = {scenario.T} s, dt = {scenario.dt} s)")
+        t0 = time.perf_counter()
+        r = simulate(plant, spec, ref, dist, T=scenario.T, dt=scenario.dt,
+                     settings={"scenario": scenario.settings(), "controller": spec.settings()})
+        wall[name] = time.perf_counter() - t0
+        results[name] = r
+        metrics[name] = table1_metrics(r, amp, scenario.metrics)
+    return {"results": results, "metrics": metrics, "wall_s": wall, "scenario": scenario}
+
+
+def write_paper_outputs(run: dict, out: Path) -> list[Path]:
+    """Write table1.md, table1.csv, metrics.json and the figures to ``out`` all at once.
+
+    Files go to a temporary folder beside ``out`` first and are moved in at
+    the end, so a failure leaves no half-written output.
+    """
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".flexjoint-", dir=out.parent))
+    try:
+        rows = table1_rows(run["metrics"])
+        (tmp / "table1.md").write_text(table1_markdown(rows))
+        (tmp / "table1.csv").write_text(table1_csv(rows))
+        doc = {
+            "source": "flexjoint paper: section 6 of 'Robust adaptive output feedback tracking control for "
+                      "flexible-joint robot manipulators based on singularly perturbed decoupling'",
+            "scenario": run["scenario"].settings(),
+            "controllers": {name: r.settings.get("controller") for name, r in run["results"].items()},
+            "metrics": {name: to_jsonable(m) for name, m in run["metrics"].items()},
+            "paper_table1": {k: {"RA-OFTC": v[0], "RAC": v[1]} for k, v in PAPER_TABLE1.items()},
+            "paper_claims": PAPER_CLAIMS,
+            "wall_time_s": run["wall_s"],
+            "machine": {"python": platform.python_version(), "platform": platform.platform(),
+                        "cpus": os.cpu_count()},
+            "units": {"time": "s", "angle": "rad", "torque": "Nm"},
+        }
+        (tmp / "metrics.json").write_text(json.dumps(doc, indent=2, default=_json_default))
+        paper_figures(run["results"], tmp)
+        out.mkdir(parents=True, exist_ok=True)
+        written = []
+        for f in sorted(tmp.iterdir()):
+            dest = out / f.name
+            shutil.move(str(f), dest)
+            written.append(dest)
+        return written
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    return str(o)
