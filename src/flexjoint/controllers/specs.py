@@ -22,16 +22,20 @@ FAST_GAINS = {"constant": laws.FAST_CONSTANT, "computed": laws.FAST_COMPUTED}
 H0DOT = {"zero": laws.H0DOT_ZERO, "filter": laws.H0DOT_FILTER}
 
 
+def _fmt(arr) -> str:
+    return "[" + ", ".join(f"{v:g}" for v in np.atleast_1d(arr)) + "]"
+
+
 def _vec(label, value, size, positive=True, allow_zero=False):
     arr = np.broadcast_to(np.asarray(value, float), (size,)) if np.ndim(value) == 0 else np.asarray(value, float)
     if arr.shape != (size,):
-        raise ValueError(f"{label}: needs {size} diagonal entries, got {list(np.atleast_1d(value))}")
+        raise ValueError(f"{label}: needs {size} diagonal entries, got {_fmt(np.asarray(value, float))}")
     if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{label}: must be finite, got {arr.tolist()}")
+        raise ValueError(f"{label}: must be finite, got {_fmt(arr)}")
     if positive and not allow_zero and np.any(arr <= 0):
-        raise ValueError(f"{label}: must be positive definite (all diagonal entries > 0), got {arr.tolist()}")
+        raise ValueError(f"{label}: must be positive definite, got {_fmt(arr)}")
     if positive and allow_zero and np.any(arr < 0):
-        raise ValueError(f"{label}: must be positive semi-definite (all diagonal entries >= 0), got {arr.tolist()}")
+        raise ValueError(f"{label}: must be positive semi-definite, got {_fmt(arr)}")
     return arr.copy()
 
 

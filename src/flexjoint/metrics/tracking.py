@@ -49,9 +49,9 @@ def _check(t, e):
     return t, e
 
 
-def _settle_time(t, inside, lo, hi):
-    """First time in [lo, hi] after which ``inside`` holds on all samples up to hi; NotMet otherwise."""
-    win = (t >= lo) & (t <= hi)
+def _settle_time(t, inside, lo, hi, open_hi=False):
+    """First time in [lo, hi] (or [lo, hi)) after which ``inside`` holds up to hi; NotMet otherwise."""
+    win = (t >= lo) & ((t < hi) if open_hi else (t <= hi))
     idx = np.flatnonzero(win)
     if idx.size == 0:
         return NotMet(f"no samples in [{lo}, {hi}] s")
@@ -71,9 +71,11 @@ def band(amplitude: float, band_frac: float = 0.05) -> float:
 
 
 def adjusting_time(t, e, band_halfwidth: float, t_dist_on: float):
-    """First time after which |e| stays within the band until the disturbance starts (t_dist_on)."""
+    """First time after which |e| stays within the band until the disturbance starts (t < t_dist_on)."""
     t, e = _check(t, e)
-    return _settle_time(t, np.abs(e) <= band_halfwidth, t[0], min(t_dist_on, t[-1]))
+    if t_dist_on > t[-1]:
+        return _settle_time(t, np.abs(e) <= band_halfwidth, t[0], t[-1])
+    return _settle_time(t, np.abs(e) <= band_halfwidth, t[0], t_dist_on, open_hi=True)
 
 
 def overshoot(t, e, band_halfwidth: float, t_dist_on: float):
@@ -101,14 +103,14 @@ def recovery_time(t, e, band_halfwidth: float, t_dist_off: float):
     return ts if isinstance(ts, NotMet) else ts - t_dist_off
 
 
-def max_deviation(t, e, band_halfwidth: float, t_dist_on: float, t_dist_off: float) -> float:
+def max_deviation(t, e, band_halfwidth: float, t_dist_on: float, t_dist_off: float):
     """max |e| from the start of the disturbance to the end of the recovery (or of the run)."""
     t, e = _check(t, e)
     tr = recovery_time(t, e, band_halfwidth, t_dist_off)
     t_end = t[-1] if isinstance(tr, NotMet) else t_dist_off + tr
     win = (t >= t_dist_on) & (t <= t_end)
     if not np.any(win):
-        raise ValueError(f"metrics.max_deviation: no samples in [{t_dist_on}, {t_end}] s")
+        return NotMet(f"no samples in the disturbance window [{t_dist_on:g}, {t_end:g}] s")
     return float(np.max(np.abs(e[win])))
 
 
