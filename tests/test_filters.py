@@ -141,9 +141,9 @@ def test_kernels_are_the_printed_equations():
     y, x = rng.normal(size=3), rng.normal(size=3)
     A, B = np.array(A3), np.array(B3)
     out = np.zeros(3)
-    filter_derivative(y, A, B, x, out)
+    filter_derivative(3, y, 0, A, 0, B, 0, x, 0, out, 0)
     np.testing.assert_allclose(out, -A * y - A * B * x, rtol=1e-15)     # (20)
-    filter_output(y, B, x, out)
+    filter_output(3, y, 0, B, 0, x, 0, out, 0)
     np.testing.assert_allclose(out, y + B * x, rtol=1e-15)              # (21)
     # (19): v' = y' + B x' = -A v + B x' for any x'
     c = rng.normal(size=3)

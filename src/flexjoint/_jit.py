@@ -37,11 +37,19 @@ def cache_dir() -> Path:
 CACHE_DIR = str(cache_dir())
 
 
-def njit(fn):
-    """numba.njit(cache=True) into :data:`CACHE_DIR` (the setting is restored afterwards)."""
+def njit(fn=None, *, inline: bool = False):
+    """numba.njit(cache=True) into :data:`CACHE_DIR` (the setting is restored afterwards).
+
+    Kernels are inlined at numba-IR level by default (``inline='always'``):
+    passing the parameter tuples by value through non-inlined calls costs
+    more than the arithmetic.  Entry points (loops called from Python) use
+    ``inline=False``.
+    """
+    if fn is None:
+        return lambda f: njit(f, inline=inline)
     old = numba.config.CACHE_DIR
     numba.config.CACHE_DIR = CACHE_DIR
     try:
-        return numba.njit(cache=True)(fn)
+        return numba.njit(cache=True, inline="always" if inline else "never")(fn)
     finally:
         numba.config.CACHE_DIR = old

@@ -1,4 +1,4 @@
-"""Allocation-free small dense linear algebra for the compiled kernels."""
+"""Allocation-free small dense linear algebra on flat arrays (row-major n x n at an offset)."""
 from __future__ import annotations
 
 import math
@@ -7,60 +7,50 @@ from ._jit import njit
 
 
 @njit
-def solve_spd(A, b, out, L):
-    """Solve A x = b for symmetric positive definite A (n x n); x -> ``out``.
+def solve_spd(n, A, ao, b, bo, out, oo, L, lo):
+    """Solve A x = b, A symmetric positive definite (n x n at A[ao:]); x -> out[oo:].
 
-    Closed form for n = 2, Cholesky into the work matrix ``L`` otherwise.
-    ``out`` may alias ``b``.
+    Closed form for n = 2, Cholesky into L[lo:] otherwise.  ``out`` may alias ``b``.
     """
-    n = A.shape[0]
     if n == 2:
-        det = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
-        b0 = b[0]
-        b1 = b[1]
-        out[0] = (A[1, 1] * b0 - A[0, 1] * b1) / det
-        out[1] = (A[0, 0] * b1 - A[1, 0] * b0) / det
+        a00 = A[ao]
+        a01 = A[ao + 1]
+        a10 = A[ao + 2]
+        a11 = A[ao + 3]
+        det = a00 * a11 - a01 * a10
+        b0 = b[bo]
+        b1 = b[bo + 1]
+        out[oo] = (a11 * b0 - a01 * b1) / det
+        out[oo + 1] = (a00 * b1 - a10 * b0) / det
         return
     for j in range(n):
-        acc = A[j, j]
+        acc = A[ao + j * n + j]
         for k in range(j):
-            acc -= L[j, k] * L[j, k]
-        L[j, j] = math.sqrt(acc)
+            acc -= L[lo + j * n + k] ** 2
+        L[lo + j * n + j] = math.sqrt(acc)
         for i in range(j + 1, n):
-            acc = A[i, j]
+            acc = A[ao + i * n + j]
             for k in range(j):
-                acc -= L[i, k] * L[j, k]
-            L[i, j] = acc / L[j, j]
+                acc -= L[lo + i * n + k] * L[lo + j * n + k]
+            L[lo + i * n + j] = acc / L[lo + j * n + j]
     for i in range(n):
-        acc = b[i]
+        acc = b[bo + i]
         for k in range(i):
-            acc -= L[i, k] * out[k]
-        out[i] = acc / L[i, i]
+            acc -= L[lo + i * n + k] * out[oo + k]
+        out[oo + i] = acc / L[lo + i * n + i]
     for i in range(n - 1, -1, -1):
-        acc = out[i]
+        acc = out[oo + i]
         for k in range(i + 1, n):
-            acc -= L[k, i] * out[k]
-        out[i] = acc / L[i, i]
+            acc -= L[lo + k * n + i] * out[oo + k]
+        out[oo + i] = acc / L[lo + i * n + i]
 
 
 @njit
-def matvec(A, x, out):
-    """out = A x (out must not alias x)."""
-    n = A.shape[0]
-    m = A.shape[1]
-    for i in range(n):
-        acc = 0.0
-        for j in range(m):
-            acc += A[i, j] * x[j]
-        out[i] = acc
-
-
-@njit
-def norm(x):
-    """Euclidean norm."""
+def norm(n, x, xo):
+    """Euclidean norm of x[xo:xo+n]."""
     acc = 0.0
-    for i in range(x.shape[0]):
-        acc += x[i] * x[i]
+    for i in range(n):
+        acc += x[xo + i] * x[xo + i]
     return math.sqrt(acc)
 
 

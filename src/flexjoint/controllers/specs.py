@@ -9,10 +9,12 @@ the TRUE P that the printed (33) and (36) need).
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, fields
 
 import numpy as np
 
+from .._layout import LAW_BLOCKS, LAW_HEADER, law_block_sizes
 from ..filters.differential import INIT_CODES
 from . import laws
 
@@ -82,21 +84,31 @@ class _LawSpec:
             d["P_hat0"] = _vec("controller.P_hat0", self.P_hat0, n_par, positive=False)
         return d
 
-    def kernel(self, plant) -> laws.LawKernel:
-        """Flat parameters for ``plant`` (a FlexibleJointPlant: the nominal model known to the law)."""
+    def kernel(self, plant) -> np.ndarray:
+        """Packed parameters for ``plant`` (a FlexibleJointPlant: the nominal model known to the law).
+
+        Layout: flexjoint/_layout.py (law_layout); read it back with :func:`unpack_law`.
+        """
         rig = plant.rigid
         n, n_par = rig.n, rig.n_par
         d = self._common(n, n_par)
         P_true = np.asarray(rig.P, float)
         P_hat0 = d.get("P_hat0", P_true.copy())
-        base = dict(
-            kind=self.kind, full_state=self.full_state, model_kind=rig.kind, n=n, n_par=n_par,
+        vals = dict(
+            kind=self.kind, full_state=self.full_state, model_kind=rig.kind, n=n, n_par=n_par, n_mc=len(rig.mc),
             mc=np.asarray(rig.mc, float), J=np.asarray(plant.J, float), K=np.asarray(plant.K, float),
             Lam=d["Lam"], Ks=d["Ks"], Gamma=d["Gamma"], Gamma_d=d["Gamma_d"], a=d["a"],
             KP=d["KP"], KD=d["KD"], P_hat0=P_hat0, d_hat0=d["d_hat0"], P_true=P_true,
         )
-        base.update(self._specific(n, n_par))
-        return laws.LawKernel(**base)
+        vals.update(self._specific(n, n_par))
+        sizes = law_block_sizes(n, n_par, len(rig.mc))
+        head = [float(vals[h]) for h in LAW_HEADER]
+        blocks = []
+        for b in LAW_BLOCKS:
+            arr = np.asarray(vals[b], float).ravel()
+            assert arr.size == sizes[b], (b, arr.size, sizes[b])
+            blocks.append(arr)
+        return np.concatenate([np.array(head), *blocks])
 
     def settings(self) -> dict:
         """Every field, as plain data (for the JSON of a run)."""
@@ -150,6 +162,10 @@ class RAOFTC(_LawSpec):
         A1, B1 = _vec(f"{p}.A1", self.A1, n), _vec(f"{p}.B1", self.B1, n)
         A2, B2 = _vec(f"{p}.A2", self.A2, n), _vec(f"{p}.B2", self.B2, n)
         init = _choice("controller.filter_init", self.filter_init, INIT_CODES)
+        for a, b, label in ((A1, B1, "A1/B1"), (A2, B2, "A2/B2")):
+            if not np.allclose(a, b):
+                warnings.warn(f"controller.gains.{label}: A != B, so the filter output is B/A times the "
+                              "derivative at low frequency, not the derivative (SPEC section 3)", stacklevel=4)
         return dict(
             lam_c=float(self.lambda_c), m1=float(self.m1), l1=float(self.l1),
             A1=A1, B1=B1, A2=A2, B2=B2, kp=kp, kv=kv, fast_gains=fast,
@@ -181,6 +197,7 @@ class RAC(_LawSpec):
     regressor: str = "standard"
     h0dot: str = "zero"
     h0_filter: float = 1000.0
+    lambda_c: float = 1.0            # only used by regressor="improved"
 
     name = "RAC"
     kind = laws.RAC
@@ -190,7 +207,8 @@ class RAC(_LawSpec):
         one = np.ones(n)
         hf = _vec("controller.h0_filter", self.h0_filter, n)
         return dict(
-            lam_c=1.0, m1=1.0, l1=1.0, A1=one, B1=one, A2=hf, B2=hf.copy(), kp=np.zeros(n), kv=np.zeros(n),
+            lam_c=float(self.lambda_c), m1=1.0, l1=1.0, A1=one, B1=one, A2=hf, B2=hf.copy(),
+            kp=np.zeros(n), kv=np.zeros(n),
             fast_gains=laws.FAST_CONSTANT, reading=laws.READING_IMPLEMENTABLE,
             regressor=_choice("controller.regressor", self.regressor, REGRESSORS),
             sigma=0.0, init1=0, init2=0, h0dot=_choice("controller.h0dot", self.h0dot, H0DOT),
@@ -204,6 +222,18 @@ class RAC(_LawSpec):
 
 
 CONTROLLERS = {"ra-oftc": RAOFTC, "rac": RAC}
+
+
+def unpack_law(lp) -> dict:
+    """Named view of a packed law (header values and blocks)."""
+    lp = np.asarray(lp, float)
+    n, n_par, n_mc = int(lp[3]), int(lp[4]), int(lp[5])
+    out = {h: lp[i] for i, h in enumerate(LAW_HEADER)}
+    o = len(LAW_HEADER)
+    for b, size in law_block_sizes(n, n_par, n_mc).items():
+        out[b] = lp[o:o + size]
+        o += size
+    return out
 
 
 def controller_from_name(name: str, **kwargs) -> _LawSpec:

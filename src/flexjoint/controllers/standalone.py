@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._scratch import make_scratch
+from .._layout import work_layout
 from .laws import N_SIGNALS, SIGNALS, law_eval, law_initial_state, state_size
 
 
@@ -23,12 +23,13 @@ class Controller:
 
     def __init__(self, spec, plant, reference):
         self.spec = spec
-        self.kernel = spec.kernel(plant)
+        self.kernel = spec.kernel(plant)          # packed parameters (flexjoint/_layout.py)
         self.reference = reference
         self.n = plant.n
-        self.n_par = self.kernel.n_par
-        self.full_state = bool(self.kernel.full_state)
-        self._ws = make_scratch(self.n, self.n_par)
+        self.n_par = int(self.kernel[4])
+        self.full_state = bool(self.kernel[1])
+        self._wl = work_layout(self.n, self.n_par)
+        self._w = np.zeros(self._wl.size)
         self.state = np.zeros(state_size(self.n, self.n_par))
         self.signals: dict = {}
         self.u = np.zeros(self.n)
@@ -50,33 +51,38 @@ class Controller:
     def d_hat(self):
         return self.state[2 * self.n + self.n_par:]
 
-    def _meas(self, q, theta, qdot, thetadot):
-        q = np.ascontiguousarray(q, float)
-        theta = np.ascontiguousarray(theta, float)
+    def _load(self, t, q, theta, qdot, thetadot):
+        """Measurement and reference into the work space (velocities NaN for output feedback)."""
+        n, w, wl = self.n, self._w, self._wl
+        w[wl.meas:wl.meas + n] = q
+        w[wl.meas + n:wl.meas + 2 * n] = theta
         if self.full_state:
             if qdot is None or thetadot is None:
-                raise ValueError(f"{self.spec.name} is full-state: step() needs qdot and thetadot")
-            return q, theta, np.ascontiguousarray(qdot, float), np.ascontiguousarray(thetadot, float)
-        nan = np.full(self.n, np.nan)   # output feedback: velocities are never read
-        return q, theta, nan, nan.copy()
+                raise ValueError(f"{self.spec.name} is full-state: it needs qdot and thetadot")
+            w[wl.meas + 2 * n:wl.meas + 3 * n] = qdot
+            w[wl.meas + 3 * n:wl.meas + 4 * n] = thetadot
+        else:
+            w[wl.meas + 2 * n:wl.meas + 4 * n] = np.nan    # output feedback: velocities are never read
+        qd, qd_d, qd_dd = self.reference(t)
+        w[wl.ref:wl.ref + n] = qd
+        w[wl.ref + n:wl.ref + 2 * n] = qd_d
+        w[wl.ref + 2 * n:wl.ref + 3 * n] = qd_dd
 
     def derivative(self, t, xc, q, theta, qdot=None, thetadot=None):
         """Pure form: (u, d xc/dt, signals) at time t for controller state ``xc``."""
-        q, theta, qd, thd = self._meas(q, theta, qdot, thetadot)
-        ref = self.reference(t)
-        u = np.zeros(self.n)
+        self._load(t, q, theta, qdot, thetadot)
         dxc = np.zeros_like(self.state)
         sig = np.zeros(N_SIGNALS * self.n)
-        law_eval(self.kernel, np.ascontiguousarray(xc, float), q, theta, qd, thd, *ref, u, dxc, sig, self._ws)
+        law_eval(self.kernel, np.ascontiguousarray(xc, dtype=float), 0, dxc, 0, sig, 0, self._w, self._wl)
+        u = self._w[self._wl.u:self._wl.u + self.n].copy()
         return u, dxc, {name: sig[i * self.n:(i + 1) * self.n].copy() for i, name in enumerate(SIGNALS)}
 
     def reset(self, t, q, theta, qdot=None, thetadot=None) -> np.ndarray:
         """Reset from the first measurement; returns the torque at t."""
-        qm, thm, qd, thd = self._meas(q, theta, qdot, thetadot)
-        ref = self.reference(t)
-        sig = np.zeros(N_SIGNALS * self.n)
-        law_initial_state(self.kernel, qm, thm, qd, thd, *ref, self.state, np.zeros(self.n),
-                          np.zeros_like(self.state), sig, self._ws)
+        self._load(t, q, theta, qdot, thetadot)
+        self.state = np.zeros_like(self.state)
+        law_initial_state(self.kernel, self.state, np.zeros_like(self.state), np.zeros(N_SIGNALS * self.n),
+                          self._w, self._wl)
         self.u, _, self.signals = self.derivative(t, self.state, q, theta, qdot, thetadot)
         return self.u.copy()
 

@@ -22,24 +22,25 @@ INIT_CODES = {"bumpless": INIT_BUMPLESS, "zero": INIT_ZERO}
 
 
 @njit
-def filter_output(y, B, xbar, out):
-    """v = y + B xbar, eq. (21) (A, B diagonal, stored as vectors)."""
-    for i in range(y.shape[0]):
-        out[i] = y[i] + B[i] * xbar[i]
+def filter_output(n, y, yo, B, Bo, xbar, xo, out, oo):
+    """v = y + B xbar, eq. (21) (A, B diagonal, stored as vectors at offsets)."""
+    for i in range(n):
+        out[oo + i] = y[yo + i] + B[Bo + i] * xbar[xo + i]
 
 
 @njit
-def filter_derivative(y, A, B, xbar, out):
+def filter_derivative(n, y, yo, A, Ao, B, Bo, xbar, xo, out, oo):
     """y' = -A y - A B xbar, eq. (20)."""
-    for i in range(y.shape[0]):
-        out[i] = -A[i] * y[i] - A[i] * B[i] * xbar[i]
+    for i in range(n):
+        a = A[Ao + i]
+        out[oo + i] = -a * y[yo + i] - a * B[Bo + i] * xbar[xo + i]
 
 
 @njit
-def filter_initial_state(init, B, xbar0, out):
+def filter_initial_state(n, init, B, Bo, xbar0, xo, out, oo):
     """y(0) for ``init`` = INIT_BUMPLESS (v(0) = 0) or INIT_ZERO (y(0) = 0)."""
-    for i in range(out.shape[0]):
-        out[i] = -B[i] * xbar0[i] if init == INIT_BUMPLESS else 0.0
+    for i in range(n):
+        out[oo + i] = -B[Bo + i] * xbar0[xo + i] if init == INIT_BUMPLESS else 0.0
 
 
 @dataclass(frozen=True)
@@ -73,16 +74,23 @@ class DifferentialFilter:
         return np.asarray(self.B) * s / (s + np.asarray(self.A))
 
     def initial_state(self, xbar0) -> np.ndarray:
-        out = np.zeros(len(self.A))
-        filter_initial_state(INIT_CODES[self.init], np.asarray(self.B), np.asarray(xbar0, float), out)
+        n = len(self.A)
+        out = np.zeros(n)
+        filter_initial_state(n, INIT_CODES[self.init], _v(self.B), 0, _v(xbar0), 0, out, 0)
         return out
 
     def derivative(self, y, xbar) -> np.ndarray:
-        out = np.zeros(len(self.A))
-        filter_derivative(np.asarray(y, float), np.asarray(self.A), np.asarray(self.B), np.asarray(xbar, float), out)
+        n = len(self.A)
+        out = np.zeros(n)
+        filter_derivative(n, _v(y), 0, _v(self.A), 0, _v(self.B), 0, _v(xbar), 0, out, 0)
         return out
 
     def output(self, y, xbar) -> np.ndarray:
-        out = np.zeros(len(self.A))
-        filter_output(np.asarray(y, float), np.asarray(self.B), np.asarray(xbar, float), out)
+        n = len(self.A)
+        out = np.zeros(n)
+        filter_output(n, _v(y), 0, _v(self.B), 0, _v(xbar), 0, out, 0)
         return out
+
+
+def _v(x) -> np.ndarray:
+    return np.ascontiguousarray(np.atleast_1d(x), dtype=float)

@@ -1,5 +1,5 @@
 """Robot models: rigid link dynamics, Spong's flexible-joint plant, singular perturbation split."""
-from .plant import FlexibleJointPlant, PlantKernel, plant_rhs
+from .plant import FlexibleJointPlant, plant_rhs
 from .two_link import P_SECTION6, RigidModel, two_link
 
-__all__ = ["FlexibleJointPlant", "PlantKernel", "plant_rhs", "P_SECTION6", "RigidModel", "two_link"]
+__all__ = ["FlexibleJointPlant", "plant_rhs", "P_SECTION6", "RigidModel", "two_link"]

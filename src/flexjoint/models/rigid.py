@@ -1,13 +1,14 @@
 """Rigid-body kernels of the link side: M(q), C(q, q') v, G(q) and the regressor Y.
 
-Every kernel takes the *identifiable* parameter vector ``P`` explicitly, so the
-same code evaluates the true model (true P) and the controller's estimate
-(P_hat).  Model-fixed constants that are not estimated (gravity g) come in
-``mc``.  The robot is chosen by an integer ``kind``; each robot adds its own
-kernels and one branch in the dispatchers below (see docs/extending.md).
+Every kernel takes the *identifiable* parameter vector explicitly (array P
+at offset po), so the same code evaluates the true model (true P) and the
+controller's estimate (P_hat, read straight from the controller state).
+Constants that are not estimated (gravity g) come in ``mc``.  Vectors are
+read at offsets of flat arrays, matrices are row-major at an offset; nothing
+is allocated (see flexjoint/_layout.py for why).
 
-All kernels write into caller-owned arrays and allocate nothing, so that the
-simulation loop runs allocation-free (STYLE.md, Pinocchio's model/data split).
+The robot is chosen by an integer ``kind``; each robot adds its kernels and
+one branch per dispatcher below (docs/extending.md).
 """
 from __future__ import annotations
 
@@ -24,127 +25,132 @@ TWO_LINK = 0
 # P = (p1, p2, p3, p4, p5), mc = (g,)
 # --------------------------------------------------------------------------
 @njit
-def two_link_M(P, q, out):
-    """Inertia matrix M(q) of section 6."""
-    c2 = math.cos(q[1])
-    out[0, 0] = P[0] + P[1] + 2.0 * P[2] * c2
-    out[0, 1] = P[1] + P[2] * c2
-    out[1, 0] = out[0, 1]
-    out[1, 1] = P[1]
+def two_link_M(P, po, q, qo, M, mo):
+    """Inertia matrix M(q) of section 6 (row-major 2 x 2 at M[mo:])."""
+    c2 = math.cos(q[qo + 1])
+    M[mo] = P[po] + P[po + 1] + 2.0 * P[po + 2] * c2
+    M[mo + 1] = P[po + 1] + P[po + 2] * c2
+    M[mo + 2] = M[mo + 1]
+    M[mo + 3] = P[po + 1]
 
 
 @njit
-def two_link_Cv(P, q, qd, v, out):
+def two_link_Cv(P, po, q, qo, qd, qdo, v, vo, out, oo):
     """Centripetal-Coriolis term C(q, q') v of section 6."""
-    s2 = math.sin(q[1])
-    p3 = P[2]
-    out[0] = -p3 * qd[1] * s2 * v[0] - p3 * (qd[0] + qd[1]) * s2 * v[1]
-    out[1] = p3 * qd[0] * s2 * v[0]
+    s2 = math.sin(q[qo + 1])
+    p3 = P[po + 2]
+    qd0 = qd[qdo]
+    qd1 = qd[qdo + 1]
+    v0 = v[vo]
+    v1 = v[vo + 1]
+    out[oo] = -p3 * qd1 * s2 * v0 - p3 * (qd0 + qd1) * s2 * v1
+    out[oo + 1] = p3 * qd0 * s2 * v0
 
 
 @njit
-def two_link_C(P, q, qd, out):
-    """Centripetal-Coriolis matrix C(q, q') of section 6."""
-    s2 = math.sin(q[1])
-    p3 = P[2]
-    out[0, 0] = -p3 * qd[1] * s2
-    out[0, 1] = -p3 * (qd[0] + qd[1]) * s2
-    out[1, 0] = p3 * qd[0] * s2
-    out[1, 1] = 0.0
+def two_link_C(P, po, q, qo, qd, qdo, C, co):
+    """Centripetal-Coriolis matrix C(q, q') of section 6 (row-major)."""
+    s2 = math.sin(q[qo + 1])
+    p3 = P[po + 2]
+    C[co] = -p3 * qd[qdo + 1] * s2
+    C[co + 1] = -p3 * (qd[qdo] + qd[qdo + 1]) * s2
+    C[co + 2] = p3 * qd[qdo] * s2
+    C[co + 3] = 0.0
 
 
 @njit
-def two_link_G(P, mc, q, out):
+def two_link_G(P, po, mc, mco, q, qo, out, oo):
     """Gravity vector G(q); SPEC section 1 (the seed's G is garbled)."""
-    g = mc[0]
-    c12 = math.cos(q[0] + q[1])
-    out[0] = P[3] * g * math.cos(q[0]) + P[4] * g * c12
-    out[1] = P[4] * g * c12
+    g = mc[mco]
+    c12 = math.cos(q[qo] + q[qo + 1])
+    out[oo] = P[po + 3] * g * math.cos(q[qo]) + P[po + 4] * g * c12
+    out[oo + 1] = P[po + 4] * g * c12
 
 
 @njit
-def two_link_Y(mc, q, qd, beta, alpha, out):
+def two_link_Y(mc, mco, q, qo, qd, qdo, beta, bo, alpha, ao, Y, yo):
     """Regressor of eqs. (31)-(32): Y(q, q', beta, alpha) P = M alpha + C(q, q') beta + G.
 
     ``alpha`` is the acceleration argument (q_r'' + lambda_c s for the improved
     parameterisation, q_r'' for the standard one), ``beta`` the velocity
-    argument (q_r').  Rows as in SPEC section 4.
+    argument (q_r').  Rows as in SPEC section 4; Y row-major 2 x 5 at Y[yo:].
     """
-    g = mc[0]
-    c2 = math.cos(q[1])
-    s2 = math.sin(q[1])
-    g1 = g * math.cos(q[0])
-    g12 = g * math.cos(q[0] + q[1])
-    out[0, 0] = alpha[0]
-    out[0, 1] = alpha[0] + alpha[1]
-    out[0, 2] = c2 * (2.0 * alpha[0] + alpha[1]) - s2 * (qd[1] * beta[0] + (qd[0] + qd[1]) * beta[1])
-    out[0, 3] = g1
-    out[0, 4] = g12
-    out[1, 0] = 0.0
-    out[1, 1] = alpha[0] + alpha[1]
-    out[1, 2] = c2 * alpha[0] + s2 * qd[0] * beta[0]
-    out[1, 3] = 0.0
-    out[1, 4] = g12
+    g = mc[mco]
+    c2 = math.cos(q[qo + 1])
+    s2 = math.sin(q[qo + 1])
+    g1 = g * math.cos(q[qo])
+    g12 = g * math.cos(q[qo] + q[qo + 1])
+    a0 = alpha[ao]
+    a1 = alpha[ao + 1]
+    b0 = beta[bo]
+    b1 = beta[bo + 1]
+    qd0 = qd[qdo]
+    qd1 = qd[qdo + 1]
+    Y[yo] = a0
+    Y[yo + 1] = a0 + a1
+    Y[yo + 2] = c2 * (2.0 * a0 + a1) - s2 * (qd1 * b0 + (qd0 + qd1) * b1)
+    Y[yo + 3] = g1
+    Y[yo + 4] = g12
+    Y[yo + 5] = 0.0
+    Y[yo + 6] = a0 + a1
+    Y[yo + 7] = c2 * a0 + s2 * qd0 * b0
+    Y[yo + 8] = 0.0
+    Y[yo + 9] = g12
 
 
 @njit
-def two_link_potential(P, mc, q):
+def two_link_potential(P, po, mc, mco, q, qo):
     """Gravity potential U(q) with G = dU/dq (used by the energy test and docs)."""
-    g = mc[0]
-    return P[3] * g * math.sin(q[0]) + P[4] * g * math.sin(q[0] + q[1])
+    g = mc[mco]
+    return P[po + 3] * g * math.sin(q[qo]) + P[po + 4] * g * math.sin(q[qo] + q[qo + 1])
 
 
 # --------------------------------------------------------------------------
-# Dispatchers: one branch per robot kind.
+# Dispatchers: one branch per robot kind.  An unknown kind is refused when
+# the model is built (models/two_link.py), so the kernels need no error path.
 # --------------------------------------------------------------------------
 @njit
-def rigid_M(kind, P, q, out):
+def rigid_M(kind, P, po, q, qo, M, mo):
     """M(q) of robot ``kind`` (Property 1: symmetric positive definite)."""
     if kind == TWO_LINK:
-        two_link_M(P, q, out)
-    else:
-        raise ValueError("unknown rigid model kind")
+        two_link_M(P, po, q, qo, M, mo)
 
 
 @njit
-def rigid_Cv(kind, P, q, qd, v, out):
+def rigid_Cv(kind, P, po, q, qo, qd, qdo, v, vo, out, oo):
     """C(q, q') v of robot ``kind``."""
     if kind == TWO_LINK:
-        two_link_Cv(P, q, qd, v, out)
-    else:
-        raise ValueError("unknown rigid model kind")
+        two_link_Cv(P, po, q, qo, qd, qdo, v, vo, out, oo)
 
 
 @njit
-def rigid_C(kind, P, q, qd, out):
+def rigid_C(kind, P, po, q, qo, qd, qdo, C, co):
     """C(q, q') of robot ``kind`` (Property 2: M' - 2C skew-symmetric)."""
     if kind == TWO_LINK:
-        two_link_C(P, q, qd, out)
-    else:
-        raise ValueError("unknown rigid model kind")
+        two_link_C(P, po, q, qo, qd, qdo, C, co)
 
 
 @njit
-def rigid_G(kind, P, mc, q, out):
+def rigid_G(kind, P, po, mc, mco, q, qo, out, oo):
     """G(q) of robot ``kind``."""
     if kind == TWO_LINK:
-        two_link_G(P, mc, q, out)
-    else:
-        raise ValueError("unknown rigid model kind")
+        two_link_G(P, po, mc, mco, q, qo, out, oo)
 
 
 @njit
-def rigid_Y(kind, mc, q, qd, beta, alpha, out):
+def rigid_Y(kind, mc, mco, q, qo, qd, qdo, beta, bo, alpha, ao, Y, yo):
     """Regressor Y(q, q', beta, alpha) of robot ``kind`` (Property 3, eq. (31))."""
     if kind == TWO_LINK:
-        two_link_Y(mc, q, qd, beta, alpha, out)
-    else:
-        raise ValueError("unknown rigid model kind")
+        two_link_Y(mc, mco, q, qo, qd, qdo, beta, bo, alpha, ao, Y, yo)
 
 
 @njit
-def rigid_potential(kind, P, mc, q):
+def rigid_potential(kind, P, po, mc, mco, q, qo):
     """Gravity potential of robot ``kind``."""
     if kind == TWO_LINK:
-        return two_link_potential(P, mc, q)
-    raise ValueError("unknown rigid model kind")
+        return two_link_potential(P, po, mc, mco, q, qo)
+    return 0.0
+
+
+#: robot kinds the kernels know
+KINDS = {TWO_LINK: "two-link"}

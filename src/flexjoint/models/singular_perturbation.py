@@ -12,25 +12,29 @@ from .._linalg import solve_spd
 
 
 @njit
-def h0_kernel(M, MJ, J, u_s, CqG, out, w1, w2, L):
+def h0_kernel(n, w, Mo, MJo, J, Jo, us, uso, CqG, co, out, oo, w1o, w2o, Lo):
     """Desired elastic torque on the slow manifold, eq. (13) with mu = 0 (SPEC section 2).
 
-    h0 = M (M + J)^-1 u_s + J (M + J)^-1 (C q' + G); ``MJ`` = M + J, ``CqG`` = C q' + G.
-    ``w1``, ``w2``, ``L`` are work arrays.
+    h0 = M (M + J)^-1 u_s + J (M + J)^-1 (C q' + G), with M at w[Mo:], M + J at
+    w[MJo:], u_s at us[uso:], C q' + G at CqG[co:]; result into out[oo:].
+    w[w1o:], w[w2o:], w[Lo:] are work space.
     """
-    n = M.shape[0]
-    solve_spd(MJ, u_s, w1, L)
-    solve_spd(MJ, CqG, w2, L)
+    solve_spd(n, w, MJo, us, uso, w, w1o, w, Lo)
+    solve_spd(n, w, MJo, CqG, co, w, w2o, w, Lo)
     for i in range(n):
-        acc = J[i] * w2[i]
+        acc = J[Jo + i] * w[w2o + i]
         for j in range(n):
-            acc += M[i, j] * w1[j]
-        out[i] = acc
+            acc += w[Mo + i * n + j] * w[w1o + j]
+        out[oo + i] = acc
 
 
-def mu(K) -> float:
-    """Perturbation parameter mu = 1/k, eqs. (4) and (8), K = k I (k = the smallest stiffness)."""
-    return 1.0 / float(np.min(np.asarray(K, float)))
+def mu(K) -> np.ndarray:
+    """Perturbation parameter per joint, mu_i = 1/K_i; eqs. (4) and (8) with K = k I give mu = 1/k.
+
+    Per joint, as the control law uses it (controllers/laws.py), so that unequal
+    stiffnesses are treated the same way everywhere.
+    """
+    return 1.0 / np.asarray(K, float)
 
 
 def h0(model, q, qd, u_s, J=None, P=None) -> np.ndarray:
@@ -56,10 +60,10 @@ def slow_qdd(model, q, qd, u_s, J=None, w=None, P=None) -> np.ndarray:
 
 
 def fast_eta_dd(model, q, eta_value, u_f, K, J=None, P=None) -> np.ndarray:
-    """Fast subsystem (15): eta'' = mu^-1 ( -(J^-1 + M^-1) eta - J^-1 u_f )."""
+    """Fast subsystem (15): eta'' = mu^-1 ( -(J^-1 + M^-1) eta - J^-1 u_f ), mu = diag(mu_i)."""
     J = np.asarray(model.J if J is None else J, float)
     A = np.diag(1.0 / J) + np.linalg.inv(model.M(q, P))
-    return (-(A @ np.asarray(eta_value, float)) - np.asarray(u_f, float) / J) / mu(K)
+    return (-(A @ np.asarray(eta_value, float)) - np.asarray(u_f, float) / J) / mu(np.broadcast_to(K, (model.n,)))
 
 
 def fast_Z_dd(model, q, Z, u_f_star, K, J=None, P=None) -> np.ndarray:
@@ -68,9 +72,9 @@ def fast_Z_dd(model, q, Z, u_f_star, K, J=None, P=None) -> np.ndarray:
 
 
 def fast_gains_from_kp_kv(model, q, K, kp, kv, J=None, P=None):
-    """K_P = J mu k_p - J (J^-1 + M^-1), K_D = J mu k_v of eq. (40), at M(q) (P = estimate)."""
+    """K_P = J mu k_p - J (J^-1 + M^-1), K_D = J mu k_v of eq. (40), at M(q; P) (pass P = P_hat for the law's)."""
     J = np.asarray(model.J if J is None else J, float)
-    m = mu(K)
+    m = mu(np.broadcast_to(K, (model.n,)))
     KP = np.diag(J * m * np.asarray(kp, float)) - np.eye(model.n) - np.diag(J) @ np.linalg.inv(model.M(q, P))
     KD = np.diag(J * m * np.asarray(kv, float))
     return KP, KD

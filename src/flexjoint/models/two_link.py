@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .rigid import TWO_LINK, rigid_C, rigid_Cv, rigid_G, rigid_M, rigid_potential, rigid_Y
+from .rigid import KINDS, TWO_LINK, rigid_C, rigid_Cv, rigid_G, rigid_M, rigid_potential, rigid_Y
 
 #: Section-6 parameter vector (SPEC section 1, Jinkun Liu's texts).
 P_SECTION6 = (2.90, 0.76, 0.87, 3.04, 0.87)
@@ -41,6 +41,10 @@ class RigidModel:
     J: tuple[float, ...]
     name: str
 
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"plant.robot: unknown rigid model kind {self.kind}; known: {sorted(KINDS.values())}")
+
     @property
     def n_par(self) -> int:
         return len(self.P)
@@ -53,39 +57,40 @@ class RigidModel:
 
     # Python-side evaluation (tests, docs, users); the kernels do the work.
     def M(self, q, P=None) -> np.ndarray:
-        out = np.zeros((self.n, self.n))
-        rigid_M(self.kind, self._P(P), np.asarray(q, float), out)
-        return out
+        out = np.zeros(self.n * self.n)
+        rigid_M(self.kind, self._P(P), 0, _v(q), 0, out, 0)
+        return out.reshape(self.n, self.n)
 
     def C(self, q, qd, P=None) -> np.ndarray:
-        out = np.zeros((self.n, self.n))
-        rigid_C(self.kind, self._P(P), np.asarray(q, float), np.asarray(qd, float), out)
-        return out
+        out = np.zeros(self.n * self.n)
+        rigid_C(self.kind, self._P(P), 0, _v(q), 0, _v(qd), 0, out, 0)
+        return out.reshape(self.n, self.n)
 
     def Cv(self, q, qd, v, P=None) -> np.ndarray:
         out = np.zeros(self.n)
-        rigid_Cv(self.kind, self._P(P), np.asarray(q, float), np.asarray(qd, float),
-                 np.asarray(v, float), out)
+        rigid_Cv(self.kind, self._P(P), 0, _v(q), 0, _v(qd), 0, _v(v), 0, out, 0)
         return out
 
     def G(self, q, P=None) -> np.ndarray:
         out = np.zeros(self.n)
-        rigid_G(self.kind, self._P(P), np.asarray(self.mc, float), np.asarray(q, float), out)
+        rigid_G(self.kind, self._P(P), 0, _v(self.mc), 0, _v(q), 0, out, 0)
         return out
 
     def Y(self, q, qd, beta, alpha) -> np.ndarray:
         """Regressor of eq. (31): Y P = M alpha + C(q, q') beta + G."""
-        out = np.zeros((self.n, self.n_par))
-        rigid_Y(self.kind, np.asarray(self.mc, float), np.asarray(q, float), np.asarray(qd, float),
-                np.asarray(beta, float), np.asarray(alpha, float), out)
-        return out
+        out = np.zeros(self.n * self.n_par)
+        rigid_Y(self.kind, _v(self.mc), 0, _v(q), 0, _v(qd), 0, _v(beta), 0, _v(alpha), 0, out, 0)
+        return out.reshape(self.n, self.n_par)
 
     def potential(self, q, P=None) -> float:
-        return float(rigid_potential(self.kind, self._P(P), np.asarray(self.mc, float),
-                                     np.asarray(q, float)))
+        return float(rigid_potential(self.kind, self._P(P), 0, _v(self.mc), 0, _v(q), 0))
 
     def _P(self, P):
-        return np.asarray(self.P if P is None else P, float)
+        return _v(self.P if P is None else P)
+
+
+def _v(x) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=float)
 
 
 def two_link(P=P_SECTION6, g: float = G_SECTION6, J=J_SECTION6) -> RigidModel:

@@ -66,11 +66,19 @@ class Disturbance:
         return self.level(t) + a * np.sin(w * t + ph)
 
 
+    def kernel(self, T: float):
+        """(segment bounds, per-segment levels (nseg, n), packed sine [a | omega | phase]) for the engine."""
+        bounds = np.array([0.0, *self.edges(T), T], float)
+        levels = np.array([self.level(0.5 * (a + b)) for a, b in zip(bounds[:-1], bounds[1:])])
+        return bounds, levels, np.concatenate(self.sine_arrays())
+
+
 @njit
-def disturbance_eval(levels, seg, sine_a, sine_w, sine_ph, t, out):
-    """tau_d(t) on segment ``seg``: that segment's constant level plus the sine."""
-    for i in range(out.shape[0]):
-        out[i] = levels[seg, i] + sine_a[i] * math.sin(sine_w[i] * t + sine_ph[i])
+def disturbance_eval(levels, seg, dp, t, out, oo):
+    """tau_d(t) on segment ``seg``: that segment's constant level plus the sine (dp = [a | omega | phase])."""
+    n = levels.shape[1]
+    for i in range(n):
+        out[oo + i] = levels[seg, i] + dp[i] * math.sin(dp[n + i] * t + dp[2 * n + i])
 
 
 def section6_disturbance() -> Disturbance:

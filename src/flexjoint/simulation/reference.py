@@ -3,40 +3,42 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
+
 from .._jit import njit
 
 
-class RefKernel(NamedTuple):
-    amp: np.ndarray     # (n, m)
-    omega: np.ndarray   # (n, m) rad/s
-    phase: np.ndarray   # (n, m) rad
-    offset: np.ndarray  # (n,)
-
-
 @njit
-def reference_eval(rk, t, qd, qd_d, qd_dd):
-    """q_d,i(t) = offset_i + sum_m amp_im sin(omega_im t + phase_im) and its two derivatives."""
-    n = rk.amp.shape[0]
-    m = rk.amp.shape[1]
+def reference_eval(rp, t, out, oo):
+    """Sum of sines packed as rp = [n, m | amp (n m) | omega (n m) | phase (n m) | offset (n)].
+
+    q_d,i(t) = offset_i + sum_k amp_ik sin(omega_ik t + phase_ik) -> out[oo + i],
+    q_d' -> out[oo + n + i], q_d'' -> out[oo + 2 n + i].
+    """
+    n = int(rp[0])
+    m = int(rp[1])
+    A0 = 2
+    W0 = A0 + n * m
+    F0 = W0 + n * m
+    O0 = F0 + n * m
     for i in range(n):
-        a0 = rk.offset[i]
+        a0 = rp[O0 + i]
         a1 = 0.0
         a2 = 0.0
         for j in range(m):
-            w = rk.omega[i, j]
-            arg = w * t + rk.phase[i, j]
+            k = i * m + j
+            wk = rp[W0 + k]
+            arg = wk * t + rp[F0 + k]
             sn = math.sin(arg)
             cs = math.cos(arg)
-            A = rk.amp[i, j]
+            A = rp[A0 + k]
             a0 += A * sn
-            a1 += A * w * cs
-            a2 -= A * w * w * sn
-        qd[i] = a0
-        qd_d[i] = a1
-        qd_dd[i] = a2
+            a1 += A * wk * cs
+            a2 -= A * wk * wk * sn
+        out[oo + i] = a0
+        out[oo + n + i] = a1
+        out[oo + 2 * n + i] = a2
 
 
 @dataclass(frozen=True)
@@ -60,16 +62,21 @@ class SumOfSines:
                 raise ValueError(f"reference.{name}: needs shape {(n, m)} like amplitude, got {arr.shape}")
         if np.asarray(self.offset, float).shape != (n,):
             raise ValueError(f"reference.offset: needs {n} entries")
+        for name in ("amplitude", "omega", "phase", "offset"):
+            if not np.all(np.isfinite(np.asarray(getattr(self, name), float))):
+                raise ValueError(f"reference.{name}: must be finite")
 
     @property
     def n(self) -> int:
         return np.atleast_2d(np.asarray(self.amplitude)).shape[0]
 
-    def kernel(self) -> RefKernel:
-        return RefKernel(np.atleast_2d(np.asarray(self.amplitude, float)),
-                         np.atleast_2d(np.asarray(self.omega, float)),
-                         np.atleast_2d(np.asarray(self.phase, float)),
-                         np.asarray(self.offset, float))
+    def kernel(self) -> np.ndarray:
+        """Packed for :func:`reference_eval`."""
+        amp = np.atleast_2d(np.asarray(self.amplitude, float))
+        n, m = amp.shape
+        return np.concatenate([[n, m], amp.ravel(), np.atleast_2d(np.asarray(self.omega, float)).ravel(),
+                               np.atleast_2d(np.asarray(self.phase, float)).ravel(),
+                               np.asarray(self.offset, float)])
 
     def peak_amplitude(self) -> np.ndarray:
         """Amplitude bound per joint, sum of |amplitude| (the metrics' band reference)."""
@@ -77,9 +84,10 @@ class SumOfSines:
 
     def __call__(self, t):
         """(q_d, q_d', q_d'') at time t."""
-        out = [np.zeros(self.n) for _ in range(3)]
-        reference_eval(self.kernel(), float(t), *out)
-        return tuple(out)
+        n = self.n
+        out = np.zeros(3 * n)
+        reference_eval(self.kernel(), float(t), out, 0)
+        return out[:n], out[n:2 * n], out[2 * n:]
 
 
 def section6_reference(n: int = 2) -> SumOfSines:

@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._scratch import make_scratch
 from ..controllers.laws import N_SIGNALS, SIGNALS
 from .disturbance import Disturbance
 from .engine import STATUS_OK, initial_controller_state, n_records, rk4_run, time_grid
@@ -34,18 +33,18 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     disturbance = disturbance or Disturbance(n=n)
     if disturbance.n != n:
         raise ValueError(f"disturbance: has {disturbance.n} joints, the plant has {n}")
-    pk = plant.kernel()
-    lk = controller.kernel(plant)
-    rk = reference.kernel()
+    pp = plant.kernel()
+    lp = controller.kernel(plant)
+    rp = reference.kernel()
+    n_par = int(lp[4])
     xp0 = plant.rest_state(np.zeros(n)) if x0 is None else np.asarray(x0, float)
-    if xp0.shape != (4 * n,):
-        raise ValueError(f"simulation.x0: needs {4 * n} entries (q, theta, q', theta'), got {xp0.shape}")
-    xc0 = initial_controller_state(pk, lk, rk, xp0)
+    if xp0.shape != (4 * n,) or not np.all(np.isfinite(xp0)):
+        raise ValueError(f"simulation.x0: needs {4 * n} finite entries (q, theta, q', theta'), got {xp0.tolist()}")
+    xc0 = initial_controller_state(pp, lp, rp, xp0)
     x0_full = np.concatenate([xp0, xc0])
 
+    _, levels, dp = disturbance.kernel(T)
     bounds, steps = time_grid(T, dt, disturbance.edges(T))
-    levels = np.array([disturbance.level(0.5 * (a + b)) for a, b in zip(bounds[:-1], bounds[1:])])
-    sa, sw, sp = disturbance.sine_arrays()
     N = int(steps.sum())
     R = n_records(N, int(record_every))
     nx = x0_full.size
@@ -55,21 +54,20 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     S_out = np.zeros((R, N_SIGNALS * n))
     TAU_out = np.zeros((R, n))
     QD_out = np.zeros((R, n))
-    ws = make_scratch(n, lk.n_par)
-    status, k, idx, r = rk4_run(pk, lk, rk, bounds, steps, levels, sa, sw, sp, x0_full, int(record_every),
-                                float(blowup), T_out, X_out, U_out, S_out, TAU_out, QD_out, ws)
+    status, k, idx, r = rk4_run(pp, lp, rp, bounds, steps, levels, dp, x0_full, int(record_every),
+                                float(blowup), T_out, X_out, U_out, S_out, TAU_out, QD_out)
     info = dict(settings or {})
     info.setdefault("controller", controller.settings())
-    info.setdefault("simulation", {"T": T, "dt": dt, "steps": N, "record_every": record_every,
+    info.setdefault("simulation", {"T": float(T), "dt": float(dt), "steps": N, "record_every": int(record_every),
                                    "segments": bounds.tolist()})
 
     def build(rows):
         sig = {name: S_out[:rows, i * n:(i + 1) * n] for i, name in enumerate(SIGNALS)}
         return SimResult(T_out[:rows], X_out[:rows], U_out[:rows], TAU_out[:rows], QD_out[:rows], sig,
-                         n, lk.n_par, controller.name, info)
+                         n, n_par, controller.name, info)
 
     if status != STATUS_OK:
-        names = state_names(n, lk.n_par)
+        names = state_names(n, n_par)
         partial = build(r)
         raise DivergenceError(float(T_out[r]), names[idx], float(X_out[r, idx]), partial)
     return build(r)
