@@ -5,7 +5,6 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-from mpl_toolkits.axes_grid1.inset_locator import inset_axes  # noqa: E402
 
 STYLES = {"RA-OFTC (paper)": dict(color="C0", lw=1.0), "RA-OFTC (implementable)": dict(color="C2", lw=0.8, ls="--"),
           "RAC": dict(color="C3", lw=0.8)}
@@ -19,7 +18,11 @@ def paper_figures(results: dict, out_dir, dist_window=(1.0, 2.0)) -> list:
              ("fig5_torque_joint1.png", "u", 0, "Fig. 5: torque input of joint 1", "u1 (Nm)", 1.0),
              ("fig6_torque_joint2.png", "u", 1, "Fig. 6: torque input of joint 2", "u2 (Nm)", 1.0)]
     for fname, what, i, title, ylabel, scale in specs:
-        fig, ax = plt.subplots(figsize=(7.5, 3.6), dpi=120)
+        if what == "u":
+            fig, (ax, ins) = plt.subplots(1, 2, figsize=(9.5, 3.6), dpi=120, layout="constrained",
+                                          gridspec_kw={"width_ratios": [3, 1.2]})
+        else:
+            fig, ax = plt.subplots(figsize=(7.5, 3.6), dpi=120, layout="constrained")
         for name, r in results.items():
             y = (r.e if what == "e" else r.u)[:, i] * scale
             ax.plot(r.t, y, label=name, **STYLES.get(name, {}))
@@ -32,14 +35,12 @@ def paper_figures(results: dict, out_dir, dist_window=(1.0, 2.0)) -> list:
             ax.set_ylim(-4, 4)   # the paper's scale: the initial error is off the chart
         ax.legend(loc="upper right", fontsize=7)
         if what == "u":
-            ins = inset_axes(ax, width="35%", height="45%", loc="lower right", borderpad=1.2)
             for name, r in results.items():
                 m = r.t <= 0.05
                 ins.plot(r.t[m] * 1e3, r.u[m, i], **STYLES.get(name, {}))
-            ins.set_title("first 50 ms", fontsize=7)
-            ins.set_xlabel("t (ms)", fontsize=6)
-            ins.tick_params(labelsize=6)
-        fig.tight_layout()
+            ins.set_title("zoom: first 50 ms", fontsize=9)
+            ins.set_xlabel("t (ms)")
+            ins.grid(alpha=0.3)
         path = f"{out_dir}/{fname}"
         fig.savefig(path)
         plt.close(fig)

@@ -10,6 +10,14 @@ import numpy as np
 from ..controllers.laws import SIGNALS
 
 
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    return str(o)
+
+
 class DivergenceError(RuntimeError):
     """The closed loop blew up; carries the time, the signal and the partial result."""
 
@@ -118,7 +126,7 @@ class SimResult:
 
     def to_npz(self, path) -> None:
         np.savez_compressed(path, t=self.t, x=self.x, u=self.u, tau_d=self.tau_d, q_d=self.q_d,
-                            settings=json.dumps(self.settings),
+                            settings=json.dumps(self.settings, default=_json_default),
                             **{f"sig_{k}": v for k, v in self.signals.items()})
 
     @classmethod
