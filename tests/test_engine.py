@@ -124,8 +124,7 @@ def test_recorded_times_hit_edges_and_tau_switches_there(plant, ref):
 # --------------------------------------------------------------------------
 @pytest.mark.parametrize("K, spec, T, dt", [(100.0, RAOFTC(), 1.0, 1e-4),       # unstable plant/gains
                                             (100.0, RAC(), 1.0, 1e-4),
-                                            (1e4, RAOFTC(), 1.0, 0.02),         # RK4 unstable: A dt = 20
-                                            (1e4, RAOFTC(Ks=1e9), 0.1, 1e-4)])  # absurd gain
+                                            (1e4, RAOFTC(KP=-5.0), 0.2, 1e-4)])  # destabilising fast gain
 def test_divergence_raises_with_time_signal_and_partial_result(ref, K, spec, T, dt):
     plant = FlexibleJointPlant(two_link(), K=K)
     with pytest.raises(DivergenceError) as info:

@@ -37,19 +37,18 @@ def cache_dir() -> Path:
 CACHE_DIR = str(cache_dir())
 
 
-def njit(fn=None, *, inline: bool = False):
+def njit(fn=None, *, inline: bool = False, parallel: bool = False):
     """numba.njit(cache=True) into :data:`CACHE_DIR` (the setting is restored afterwards).
 
-    Kernels are inlined at numba-IR level by default (``inline='always'``):
-    passing the parameter tuples by value through non-inlined calls costs
-    more than the arithmetic.  Entry points (loops called from Python) use
-    ``inline=False``.
+    ``inline=True`` inlines at numba-IR level (``inline='always'``); the
+    default leaves inlining to LLVM, which measured as fast and compiles in a
+    third of the time.  ``parallel=True`` for the batch kernels (prange).
     """
     if fn is None:
-        return lambda f: njit(f, inline=inline)
+        return lambda f: njit(f, inline=inline, parallel=parallel)
     old = numba.config.CACHE_DIR
     numba.config.CACHE_DIR = CACHE_DIR
     try:
-        return numba.njit(cache=True, inline="always" if inline else "never")(fn)
+        return numba.njit(cache=True, inline="always" if inline else "never", parallel=parallel)(fn)
     finally:
         numba.config.CACHE_DIR = old

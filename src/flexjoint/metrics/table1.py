@@ -5,8 +5,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .tracking import (NotMet, adjusting_time, band, max_deviation, max_torque, overshoot, recovery_time, rms,
-                       rms_as_tabulated)
+from . import kernels
+from .tracking import NotMet
 
 
 @dataclass(frozen=True)
@@ -24,25 +24,34 @@ def table1_metrics(result, amplitude, settings: MetricSettings = MetricSettings(
 
     ``amplitude``: the reference amplitude per joint (band = band_frac * amplitude).
     Values are floats or NotMet.  Errors in rad, torques in Nm, times in s.
+    Computed by the same compiled kernel as the batch engine (metrics/kernels.py).
     """
-    t, e, u = result.t, result.e, result.u
-    n = e.shape[1]
-    amp = np.broadcast_to(np.asarray(amplitude, float), (n,))
+    t = np.ascontiguousarray(result.t, dtype=float)
+    E = np.ascontiguousarray(result.e, dtype=float)
+    U = np.ascontiguousarray(result.u, dtype=float)
+    n = E.shape[1]
+    amp = np.ascontiguousarray(np.broadcast_to(np.asarray(amplitude, float), (n,)))
+    return row_to_dict(*compute_row(t, E, U, amp, settings), n)
+
+
+def compute_row(t, E, U, amp, settings: MetricSettings):
+    n = E.shape[1]
+    vals = np.zeros(7 * n + 2)
+    codes = np.zeros(7 * n + 2, dtype=np.int64)
+    kernels.table1_row(t, E, U, amp, float(settings.band_frac), float(settings.t_dist_on),
+                       float(settings.t_dist_off), float(settings.rms_sample), vals, codes)
+    return vals, codes
+
+
+def metric_names(n: int) -> list[str]:
+    names = [f"{c}[{i + 1}]" for i in range(n) for c in kernels.JOINT_CRITERIA]
+    return names + ["rms[all]", "rms_as_tabulated[all]"]
+
+
+def row_to_dict(vals, codes, n) -> dict:
     out = {}
-    for i in range(n):
-        b = band(amp[i], settings.band_frac)
-        ei = e[:, i]
-        out[f"adjusting_time[{i + 1}]"] = adjusting_time(t, ei, b, settings.t_dist_on)
-        out[f"overshoot[{i + 1}]"] = overshoot(t, ei, b, settings.t_dist_on)
-        out[f"recovery_time[{i + 1}]"] = recovery_time(t, ei, b, settings.t_dist_off)
-        out[f"max_deviation[{i + 1}]"] = max_deviation(t, ei, b, settings.t_dist_on, settings.t_dist_off)
-        out[f"max_torque[{i + 1}]"] = max_torque(u[:, i])
-    for i in range(n):
-        out[f"rms[{i + 1}]"] = rms(t, e[:, i])
-    out["rms[all]"] = rms(t, e)
-    for i in range(n):
-        out[f"rms_as_tabulated[{i + 1}]"] = rms_as_tabulated(t, e[:, i], settings.rms_sample)
-    out["rms_as_tabulated[all]"] = rms_as_tabulated(t, e, settings.rms_sample)
+    for name, v, c in zip(metric_names(n), vals, codes):
+        out[name] = NotMet(kernels.REASONS[int(c)]) if c != kernels.OK else float(v)
     return out
 
 

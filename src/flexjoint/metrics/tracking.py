@@ -25,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernels as K
+
 
 @dataclass(frozen=True)
 class NotMet:
@@ -40,27 +42,20 @@ class NotMet:
 
 
 def _check(t, e):
-    t = np.asarray(t, float)
-    e = np.asarray(e, float)
-    if t.ndim != 1 or e.shape != t.shape:
-        raise ValueError(f"metrics: t and e must be 1-D of the same length, got {t.shape} and {e.shape}")
+    t = np.ascontiguousarray(t, dtype=float)
+    e = np.ascontiguousarray(e, dtype=float)
+    if t.ndim != 1 or e.shape[:1] != t.shape:
+        raise ValueError(f"metrics: t and e must have the same length, got {t.shape} and {e.shape}")
     if t.size < 2 or np.any(np.diff(t) <= 0):
         raise ValueError("metrics: t must be strictly increasing with at least 2 samples")
     return t, e
 
 
-def _settle_time(t, inside, lo, hi, open_hi=False):
-    """First time in [lo, hi] (or [lo, hi)) after which ``inside`` holds up to hi; NotMet otherwise."""
-    win = (t >= lo) & ((t < hi) if open_hi else (t <= hi))
-    idx = np.flatnonzero(win)
-    if idx.size == 0:
-        return NotMet(f"no samples in [{lo}, {hi}] s")
-    ins = inside[idx]
-    if not ins[-1]:
-        return NotMet(f"|e| outside the band at t = {t[idx[-1]]:.4g} s")
-    out = np.flatnonzero(~ins)
-    first = idx[0] if out.size == 0 else idx[out[-1] + 1]
-    return float(t[first])
+def _wrap(value_code, what=""):
+    v, code = value_code
+    if code != K.OK:
+        return NotMet(K.REASONS[code] + what)
+    return float(v)
 
 
 def band(amplitude: float, band_frac: float = 0.05) -> float:
@@ -73,45 +68,26 @@ def band(amplitude: float, band_frac: float = 0.05) -> float:
 def adjusting_time(t, e, band_halfwidth: float, t_dist_on: float):
     """First time after which |e| stays within the band until the disturbance starts (t < t_dist_on)."""
     t, e = _check(t, e)
-    if t_dist_on > t[-1]:
-        return _settle_time(t, np.abs(e) <= band_halfwidth, t[0], t[-1])
-    return _settle_time(t, np.abs(e) <= band_halfwidth, t[0], t_dist_on, open_hi=True)
+    return _wrap(K.adjusting_time(t, e, float(band_halfwidth), float(t_dist_on)))
 
 
 def overshoot(t, e, band_halfwidth: float, t_dist_on: float):
     """max |e| after e's first zero crossing and before the adjusting time; 0 if no crossing."""
     t, e = _check(t, e)
-    ta = adjusting_time(t, e, band_halfwidth, t_dist_on)
-    if isinstance(ta, NotMet):
-        return NotMet(f"no adjusting time: {ta.reason}")
-    sgn = np.sign(e)
-    cross = np.flatnonzero((sgn[:-1] * sgn[1:] < 0) | (sgn[1:] == 0))
-    cross = cross[t[cross + 1] <= ta]
-    if cross.size == 0:
-        return 0.0
-    i0 = cross[0] + 1
-    win = (np.arange(t.size) >= i0) & (t <= ta)
-    return float(np.max(np.abs(e[win]))) if np.any(win) else 0.0
+    return _wrap(K.overshoot(t, e, float(band_halfwidth), float(t_dist_on)))
 
 
 def recovery_time(t, e, band_halfwidth: float, t_dist_off: float):
     """Time from the end of the disturbance until |e| is back in the band for good."""
     t, e = _check(t, e)
-    if t_dist_off >= t[-1]:
-        return NotMet("the disturbance does not end before the run does")
-    ts = _settle_time(t, np.abs(e) <= band_halfwidth, t_dist_off, t[-1])
-    return ts if isinstance(ts, NotMet) else ts - t_dist_off
+    return _wrap(K.recovery_time(t, e, float(band_halfwidth), float(t_dist_off)))
 
 
 def max_deviation(t, e, band_halfwidth: float, t_dist_on: float, t_dist_off: float):
     """max |e| from the start of the disturbance to the end of the recovery (or of the run)."""
     t, e = _check(t, e)
-    tr = recovery_time(t, e, band_halfwidth, t_dist_off)
-    t_end = t[-1] if isinstance(tr, NotMet) else t_dist_off + tr
-    win = (t >= t_dist_on) & (t <= t_end)
-    if not np.any(win):
-        return NotMet(f"no samples in the disturbance window [{t_dist_on:g}, {t_end:g}] s")
-    return float(np.max(np.abs(e[win])))
+    return _wrap(K.max_deviation(t, e, float(band_halfwidth), float(t_dist_on), float(t_dist_off)),
+                 " of the disturbance")
 
 
 def max_torque(u) -> float:
@@ -121,22 +97,17 @@ def max_torque(u) -> float:
 
 def rms(t, e) -> float:
     """Eq. (70) (1-D e) or (71) (e of shape (len(t), n)): sqrt(integral ||e||^2 dt / T), trapezoid rule."""
-    t = np.asarray(t, float)
-    e = np.asarray(e, float)
+    t, e = _check(t, e)
     sq = e ** 2 if e.ndim == 1 else np.sum(e ** 2, axis=1)
-    T = t[-1] - t[0]
-    return float(np.sqrt(np.trapezoid(sq, t) / T))
+    return float(K.rms_trapz(t, np.ascontiguousarray(sq)))
 
 
 def rms_as_tabulated(t, e, sample: float = 1e-3) -> float:
     """The hypothesis for the paper's RMS column: sqrt(sum_k ||e_k||^2 / T) over ``sample``-spaced samples.
 
-    Not a fact: SPEC section 8 suspects the paper dropped the dt of the sum
-    (a factor 1/sqrt(dt) = 31.6 at 1 ms).  Samples are linearly interpolated.
+    Not a fact: the project's reading suspects the paper dropped the dt of the
+    sum (a factor 1/sqrt(dt) = 31.6 at 1 ms).  Samples are linearly interpolated.
     """
-    t = np.asarray(t, float)
-    e = np.asarray(e, float)
-    ts = np.arange(t[0], t[-1] + 0.5 * sample, sample)
-    cols = [e] if e.ndim == 1 else list(e.T)
-    sq = sum(np.interp(ts, t, c) ** 2 for c in cols)
-    return float(np.sqrt(np.sum(sq) / (t[-1] - t[0])))
+    t, e = _check(t, e)
+    E = e[:, None] if e.ndim == 1 else e
+    return float(K._rms_tab_all(t, np.ascontiguousarray(E), float(sample)))

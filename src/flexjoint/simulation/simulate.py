@@ -13,19 +13,29 @@ BLOWUP = 1.0e6
 
 
 def simulate(plant, controller, reference, disturbance: Disturbance | None = None, *, T: float = 3.0,
-             dt: float = 1e-4, x0=None, record_every: int = 1, blowup: float = BLOWUP,
-             settings: dict | None = None) -> SimResult:
+             dt: float | None = None, x0=None, record_every: int = 1, blowup: float = BLOWUP,
+             settings: dict | None = None, rtol: float = 1e-6) -> SimResult:
     """Run the closed loop from t = 0 to T with RK4 steps no longer than ``dt``.
 
+    dt: None chooses it from the closed loop's eigenvalues and ``rtol``
+    (simulation/stepsize.py); a dt beyond RK4's stability boundary is refused.
     x0: plant state (q, theta, q', theta'); default the rest state held against
     gravity at q(0) = 0 (SPEC section 1).  The controller state is reset from
     the first measurement.  Raises :class:`DivergenceError` on blow-up.
     """
+    from .stepsize import choose_dt
     n = plant.n
     if not (np.isfinite(T) and T > 0):
         raise ValueError(f"simulation.T: must be a positive duration in s, got {T}")
-    if not (np.isfinite(dt) and 0 < dt <= T):
+    if dt is not None and not (np.isfinite(dt) and 0 < dt <= T):
         raise ValueError(f"simulation.dt: must be in (0, T = {T}] s, got {dt}")
+    choice = choose_dt(plant, controller, reference, disturbance, T=T, x0=x0, rtol=rtol)
+    if dt is None:
+        dt = choice.dt
+    elif dt > choice.dt_stable:
+        raise ValueError(f"simulation.dt: {dt:g} s is beyond RK4's stability boundary for this closed loop "
+                         f"(fastest eigenvalue {choice.fastest:.4g} rad/s at t = 0); use dt <= "
+                         f"{choice.dt_stable:.3g} s, or leave dt unset to choose {choice.dt:.3g} s")
     if int(record_every) != record_every or record_every < 1:
         raise ValueError(f"simulation.record_every: must be a positive integer, got {record_every}")
     if reference.n != n:
@@ -59,7 +69,8 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     info = dict(settings or {})
     info.setdefault("controller", controller.settings())
     info.setdefault("simulation", {"T": float(T), "dt": float(dt), "steps": N, "record_every": int(record_every),
-                                   "segments": bounds.tolist()})
+                                   "segments": bounds.tolist(), "dt_stable": choice.dt_stable,
+                                   "dt_auto": choice.dt})
 
     def build(rows):
         sig = {name: S_out[:rows, i * n:(i + 1) * n] for i, name in enumerate(SIGNALS)}

@@ -1,0 +1,203 @@
+"""Batch runs: N scenarios that differ in their parameters, in one compiled call, over all cores.
+
+    runs = [BatchRun(plant, controller, reference, disturbance, params={"k": k}) for k in ks]
+    out = run_batch(runs, T=3.0, dt=5e-4)
+    out.table          # pandas: one row per run, its params, every Table I metric, diverged or not
+    out.signals        # optional decimated e and u, shape (N, rows, 2n)
+
+Runs in a batch must share the robot's size, the reference's shape and the
+disturbance's switching edges (their magnitudes may differ), because they
+share one time grid.  A run that diverges is marked in its row (with the time
+and the state that blew up); it never stops the batch.
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+from numba import prange
+
+from .._jit import njit
+from ..controllers.laws import N_SIGNALS
+from ..metrics import kernels as mk
+from ..metrics.table1 import MetricSettings, metric_names
+from .disturbance import Disturbance
+from .engine import STATUS_OK, initial_controller_state, n_records, rk4_run, time_grid
+from .result import state_names
+from .simulate import BLOWUP
+
+
+@dataclass(frozen=True)
+class BatchRun:
+    """One member of a batch; ``params`` are copied into its row of the table."""
+
+    plant: object
+    controller: object
+    reference: object
+    disturbance: Disturbance | None = None
+    x0: np.ndarray | None = None
+    params: dict = field(default_factory=dict)
+
+
+@dataclass
+class BatchResult:
+    table: object                 # pandas.DataFrame
+    signals: np.ndarray | None    # (N, rows, 2n): e then u, every ``decimate``-th step
+    t_signals: np.ndarray | None
+    wall_s: float
+
+
+@njit(parallel=True)
+def batch_kernel(PP, LP, RP, bounds, steps, LEVELS, DP, X0, blowup, AMP, ms, dec_every, DEC,
+                 VALS, CODES, STATUS, TFAIL, IFAIL):
+    """Run every member b of the batch (prange over b): RK4 run, Table I row, decimated e and u."""
+    N = PP.shape[0]
+    total = 0
+    for s_ in range(steps.shape[0]):
+        total += steps[s_]
+    R = (total - 1) + 2
+    nx = X0.shape[1]
+    n = int(PP[0, 1])
+    for b in prange(N):
+        T_out = np.zeros(R)
+        X_out = np.zeros((R, nx))
+        U_out = np.zeros((R, n))
+        S_out = np.zeros((R, N_SIGNALS * n))
+        TAU_out = np.zeros((R, n))
+        QD_out = np.zeros((R, n))
+        status, k, idx, r = rk4_run(PP[b], LP[b], RP[b], bounds, steps, LEVELS[b], DP[b], X0[b], 1, blowup,
+                                    T_out, X_out, U_out, S_out, TAU_out, QD_out)
+        STATUS[b] = status
+        if status != STATUS_OK:
+            TFAIL[b] = T_out[r]
+            IFAIL[b] = idx
+            for j in range(VALS.shape[1]):
+                VALS[b, j] = math.nan
+                CODES[b, j] = -1
+            continue
+        E = np.empty((R, n))
+        for kk in range(R):
+            for i in range(n):
+                E[kk, i] = QD_out[kk, i] - X_out[kk, i]
+        mk.table1_row(T_out, E, U_out, AMP[b], ms[0], ms[1], ms[2], ms[3], VALS[b], CODES[b])
+        if dec_every > 0:
+            rr = 0
+            for kk in range(0, R, dec_every):
+                for i in range(n):
+                    DEC[b, rr, i] = E[kk, i]
+                    DEC[b, rr, n + i] = U_out[kk, i]
+                rr += 1
+
+
+def _stack(rows, what):
+    sizes = {np.asarray(r).size for r in rows}
+    if len(sizes) != 1:
+        raise ValueError(f"batch: every run needs the same {what} layout (got sizes {sorted(sizes)}); "
+                         "split the batch by robot / reference shape")
+    return np.ascontiguousarray(np.vstack(rows))
+
+
+def run_batch(runs, *, T: float = 3.0, dt: float = 5e-4, metrics: MetricSettings = MetricSettings(),
+              amplitude=None, decimate: int | None = None, blowup: float = BLOWUP, chunk: int | None = None,
+              progress: bool = False, threads: int | None = None) -> BatchResult:
+    """Run every BatchRun; returns a table of metrics (and decimated e, u when ``decimate`` is set).
+
+    ``chunk``: members per compiled call (default: all at once, or about 2 % of
+    the batch when ``progress`` is on, to report progress between calls).
+    ``threads``: numba threads (default: all cores).
+    """
+    import pandas as pd
+
+    runs = list(runs)
+    if not runs:
+        raise ValueError("batch: no runs given")
+    if not (np.isfinite(dt) and 0 < dt <= T):
+        raise ValueError(f"simulation.dt: must be in (0, T = {T}] s, got {dt}")
+    if decimate is not None and (int(decimate) != decimate or decimate < 1):
+        raise ValueError(f"batch.decimate: must be a positive integer, got {decimate}")
+    n = runs[0].plant.n
+    dists = [r.disturbance or Disturbance(n=n) for r in runs]
+    edges = dists[0].edges(T)
+    for d in dists:
+        if d.edges(T) != edges:
+            raise ValueError("batch: every run needs the same disturbance switching times "
+                             f"(got {edges} and {d.edges(T)}); split the batch by disturbance timing")
+    bounds, steps = time_grid(T, dt, edges)
+    PP = _stack([r.plant.kernel() for r in runs], "robot")
+    LP = _stack([r.controller.kernel(r.plant) for r in runs], "controller")
+    RP = _stack([r.reference.kernel() for r in runs], "reference")
+    kern = [d.kernel(T) for d in dists]
+    LEVELS = np.ascontiguousarray(np.stack([k[1] for k in kern]))
+    DP = _stack([k[2] for k in kern], "disturbance")
+    X0 = []
+    for r, pp, lp, rp in zip(runs, PP, LP, RP):
+        xp0 = r.plant.rest_state(np.zeros(n)) if r.x0 is None else np.asarray(r.x0, float)
+        X0.append(np.concatenate([xp0, initial_controller_state(pp, lp, rp, xp0)]))
+    X0 = _stack(X0, "state")
+    if amplitude is None:
+        AMP = np.ascontiguousarray(np.vstack([r.reference.peak_amplitude() for r in runs]))
+    else:
+        AMP = np.ascontiguousarray(np.broadcast_to(np.asarray(amplitude, float), (len(runs), n)).copy())
+    ms = np.array([metrics.band_frac, metrics.t_dist_on, metrics.t_dist_off, metrics.rms_sample], float)
+    N = len(runs)
+    R = n_records(int(steps.sum()), 1)
+    dec = int(decimate) if decimate else 0
+    R_dec = (R + dec - 1) // dec if dec else 1
+    DEC = np.zeros((N, R_dec, 2 * n) if dec else (1, 1, 1))
+    names = metric_names(n)
+    VALS = np.zeros((N, len(names)))
+    CODES = np.zeros((N, len(names)), dtype=np.int64)
+    STATUS = np.zeros(N, dtype=np.int64)
+    TFAIL = np.full(N, np.nan)
+    IFAIL = np.full(N, -1, dtype=np.int64)
+
+    if chunk is None:
+        chunk = max(1, N // 50) if progress else N
+    old_threads = numba.get_num_threads()
+    if threads:
+        numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
+    t0 = time.perf_counter()
+    try:
+        for a in range(0, N, chunk):
+            b = min(N, a + chunk)
+            batch_kernel(PP[a:b], LP[a:b], RP[a:b], bounds, steps, LEVELS[a:b], DP[a:b], X0[a:b], float(blowup),
+                         AMP[a:b], ms, dec, DEC[a:b] if dec else DEC, VALS[a:b], CODES[a:b], STATUS[a:b],
+                         TFAIL[a:b], IFAIL[a:b])
+            if progress:
+                el = time.perf_counter() - t0
+                print(f"\rbatch: {b}/{N} runs, {el:.1f} s, {b / el:.0f} runs/s", end="", file=sys.stderr,
+                      flush=True)
+    finally:
+        numba.set_num_threads(old_threads)
+    wall = time.perf_counter() - t0
+    if progress:
+        print(file=sys.stderr)
+
+    snames = state_names(n, int(LP[0, 4]))
+    rows = []
+    for i, r in enumerate(runs):
+        row = dict(r.params)
+        row["controller"] = r.controller.name
+        diverged = STATUS[i] != STATUS_OK
+        row["diverged"] = bool(diverged)
+        row["t_diverged"] = float(TFAIL[i]) if diverged else np.nan
+        row["diverged_signal"] = snames[IFAIL[i]] if diverged else ""
+        for j, name in enumerate(names):
+            row[name] = VALS[i, j] if CODES[i, j] == mk.OK else np.nan
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    t_sig = None
+    if dec:
+        t_full = np.concatenate([np.concatenate([np.linspace(a, b, s, endpoint=False)
+                                                 for a, b, s in zip(bounds[:-1], bounds[1:], steps)]), [T]])
+        t_sig = t_full[::dec]
+    return BatchResult(table, DEC if dec else None, t_sig, wall)
+
+
+def default_threads() -> int:
+    return os.cpu_count() or 1

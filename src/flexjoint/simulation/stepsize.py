@@ -1,0 +1,117 @@
+"""Automatic RK4 step size from the closed loop's eigenvalues.
+
+1. Linearise the closed loop (plant + controller states) at the start by a
+   central-difference Jacobian of the compiled right-hand side.
+2. For each eigenvalue lambda (Re lambda < 0, |lambda| > 1e-9), the largest
+   stable step is rho(arg lambda) / |lambda|, where rho(phi) is the radius of
+   RK4's stability region |R(z)| <= 1, R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24,
+   along the ray of angle phi.  dt_stable is the smallest over all lambda.
+3. Accuracy: RK4's error scales with (h |lambda_max|)^4 while h |lambda_max|
+   is small, and leaves that regime near h |lambda_max| = 0.3-0.5.  We cap
+   z = h |lambda_max| at z_acc(rtol) = 0.2 (rtol / 1e-6)^(1/4), clipped to
+   [0.02, 1].  Calibrated on the section-6 loop (docs/performance.md): at
+   K = 1e4, RA-OFTC, |lambda_max| = 1003 rad/s, the measured max |q - q_ref|
+   is 1.8e-10 rad at z = 0.1, 2.9e-9 at 0.2, 1.9e-6 at 0.3, 5.3e-6 at 0.5 and
+   2.3e-5 at 1.0 (the error jumps between 0.2 and 0.3, where the filter
+   transient h A leaves the asymptotic regime).
+4. dt = min(safety * dt_stable, z_acc / |lambda_max|, dt_max).
+
+The Jacobian at the start is a heuristic: the loop's eigenvalues move with the
+state.  A user-set dt beyond dt_stable is refused (simulate), with the largest
+stable dt in the message.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._layout import work_layout
+from ..controllers.laws import N_SIGNALS
+from .engine import closed_loop_rhs, initial_controller_state
+
+
+def rk4_amplification(z):
+    """|R(z)| of classical RK4."""
+    z = np.asarray(z, complex)
+    return np.abs(1 + z + z ** 2 / 2 + z ** 3 / 6 + z ** 4 / 24)
+
+
+def rk4_stability_radius(phi: float) -> float:
+    """Radius of RK4's stability region along the ray z = r exp(i phi), pi/2 <= |phi| <= pi.
+
+    The first exit from |R| <= 1 when walking out from the origin, found by a
+    scan then bisection (2.785 on the negative real axis, 2.828 on the imaginary one).
+    """
+    d = np.exp(1j * phi)
+    rs = np.linspace(1e-6, 4.0, 4001)
+    out = np.flatnonzero(rk4_amplification(rs * d) > 1.0 + 1e-12)
+    if out.size == 0:
+        return 4.0
+    hi = rs[out[0]]
+    lo = rs[max(out[0] - 1, 0)]
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if rk4_amplification(mid * d) > 1.0 + 1e-12:
+            hi = mid
+        else:
+            lo = mid
+    return float(lo)
+
+
+@dataclass(frozen=True)
+class StepChoice:
+    dt: float
+    dt_stable: float
+    dt_accuracy: float
+    fastest: complex            # the eigenvalue that limits stability
+    eigenvalues: np.ndarray
+
+
+def closed_loop_jacobian(plant, controller, reference, disturbance=None, x0=None, t: float = 0.0):
+    """Central-difference Jacobian of the closed loop at (t, x0); returns (J, x)."""
+    from .disturbance import Disturbance
+    n = plant.n
+    pp, lp, rp = plant.kernel(), controller.kernel(plant), reference.kernel()
+    dist = disturbance or Disturbance(n=n)
+    _, levels, dp = dist.kernel(max(t, 1e-9) * 2 + 1.0)
+    xp0 = plant.rest_state(np.zeros(n)) if x0 is None else np.asarray(x0, float)
+    x = np.concatenate([xp0, initial_controller_state(pp, lp, rp, xp0, t)])
+    wl = work_layout(n, int(lp[4]))
+    w = np.zeros(wl.size)
+    sig = np.zeros(N_SIGNALS * n)
+    nx = x.size
+    J = np.zeros((nx, nx))
+    f_p = np.zeros(nx)
+    f_m = np.zeros(nx)
+    for j in range(nx):
+        h = 1e-6 * max(1.0, abs(x[j]))
+        xp = x.copy()
+        xp[j] += h
+        xm = x.copy()
+        xm[j] -= h
+        closed_loop_rhs(t, xp, 0, pp, lp, rp, levels, dp, f_p, 0, sig, 0, w, wl)
+        closed_loop_rhs(t, xm, 0, pp, lp, rp, levels, dp, f_m, 0, sig, 0, w, wl)
+        J[:, j] = (f_p - f_m) / (2 * h)
+    return J, x
+
+
+def choose_dt(plant, controller, reference, disturbance=None, *, T: float = 3.0, x0=None, safety: float = 0.5,
+              rtol: float = 1e-6, dt_max: float = 1e-2) -> StepChoice:
+    """The engine's automatic step (see the module docstring)."""
+    J, _ = closed_loop_jacobian(plant, controller, reference, disturbance, x0)
+    lam = np.linalg.eigvals(J)
+    stable_dirs = lam[(lam.real < 0) & (np.abs(lam) > 1e-9)]
+    dt_stab = dt_max / safety
+    fastest = 0j
+    for l in stable_dirs:
+        h = rk4_stability_radius(float(np.angle(l))) / abs(l)
+        if h < dt_stab:
+            dt_stab, fastest = h, complex(l)
+    dt_acc = dt_max
+    if stable_dirs.size:
+        z_acc = float(np.clip(0.2 * (rtol / 1e-6) ** 0.25, 0.02, 1.0))
+        dt_acc = min(dt_max, z_acc / float(np.max(np.abs(stable_dirs))))
+    dt = min(safety * dt_stab, dt_acc, dt_max)
+    return StepChoice(dt=float(dt), dt_stable=float(dt_stab), dt_accuracy=float(dt_acc), fastest=fastest,
+                      eigenvalues=lam)

@@ -1,0 +1,71 @@
+"""Batch runs: one compiled call over many scenarios equals the runs one by one; divergence is contained."""
+import numpy as np
+import pytest
+
+from flexjoint import RAC, RAOFTC, FlexibleJointPlant, simulate, two_link
+from flexjoint.metrics import table1_metrics
+from flexjoint.simulation import Disturbance, Pulse
+from flexjoint.simulation.batch import BatchRun, run_batch
+
+T, DT = 1.5, 2e-4
+
+
+def _runs(ref, dist):
+    P = np.array(two_link().P)
+    return [
+        BatchRun(FlexibleJointPlant(two_link(), K=1e4), RAOFTC(), ref, dist, params={"case": "nominal"}),
+        BatchRun(FlexibleJointPlant(two_link(P=P * 1.15), K=3e3), RAOFTC(P_hat0=tuple(P)), ref, dist,
+                 params={"case": "heavier, softer"}),
+        BatchRun(FlexibleJointPlant(two_link(), K=1e4), RAC(Ks=60.0), ref,
+                 Disturbance(n=2, pulses=(Pulse(1.0, 2.0, (1.0, -1.0)),)), params={"case": "rac"}),
+    ]
+
+
+def test_batch_rows_equal_runs_one_by_one(ref, dist):
+    runs = _runs(ref, dist)
+    out = run_batch(runs, T=T, dt=DT, decimate=7)
+    assert list(out.table["case"]) == ["nominal", "heavier, softer", "rac"]
+    assert not out.table["diverged"].any()
+    for i, r in enumerate(runs):
+        res = simulate(r.plant, r.controller, r.reference, r.disturbance, T=T, dt=DT)
+        m = table1_metrics(res, r.reference.peak_amplitude())
+        for key, v in m.items():
+            got = out.table.loc[i, key]
+            if isinstance(v, float):
+                assert got == v, (i, key)
+            else:
+                assert np.isnan(got), (i, key)
+        np.testing.assert_array_equal(out.signals[i, :, :2], res.e[::7])
+        np.testing.assert_array_equal(out.signals[i, :, 2:], res.u[::7])
+    np.testing.assert_allclose(out.t_signals, res.t[::7], atol=1e-12)
+
+
+def test_a_diverging_member_does_not_disturb_the_others(ref, dist):
+    runs = _runs(ref, dist)
+    bad = BatchRun(FlexibleJointPlant(two_link(), K=100.0), RAOFTC(), ref, dist, params={"case": "K=100"})
+    mixed = run_batch([runs[0], bad, runs[1]], T=T, dt=DT)
+    clean = run_batch([runs[0], runs[1]], T=T, dt=DT)
+    assert list(mixed.table["diverged"]) == [False, True, False]
+    row = mixed.table.iloc[1]
+    assert 0.1 < row["t_diverged"] < 0.3 and row["diverged_signal"].startswith(("q", "theta"))
+    assert np.isnan(row["rms[all]"])
+    cols = [c for c in clean.table.columns if "[" in c]
+    np.testing.assert_array_equal(mixed.table.iloc[[0, 2]][cols].to_numpy(), clean.table[cols].to_numpy())
+
+
+def test_chunked_batch_with_progress_equals_one_call(ref, dist, capsys):
+    runs = _runs(ref, dist)[:2] * 3
+    a = run_batch(runs, T=0.5, dt=DT)
+    b = run_batch(runs, T=0.5, dt=DT, chunk=2, progress=True)
+    assert "batch: 6/6 runs" in capsys.readouterr().err
+    cols = [c for c in a.table.columns if "[" in c]
+    np.testing.assert_array_equal(a.table[cols].to_numpy(), b.table[cols].to_numpy())
+
+
+def test_batch_refuses_members_that_cannot_share_a_grid(ref, dist):
+    runs = _runs(ref, dist)
+    other = BatchRun(runs[0].plant, RAOFTC(), ref, Disturbance(n=2, pulses=(Pulse(0.5, 2.0, (1.0, 1.0)),)))
+    with pytest.raises(ValueError, match="same disturbance switching times"):
+        run_batch([runs[0], other], T=T, dt=DT)
+    with pytest.raises(ValueError, match="batch.decimate"):
+        run_batch(runs, T=T, dt=DT, decimate=0)

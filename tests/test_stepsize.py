@@ -1,0 +1,72 @@
+"""Automatic step size: RK4 stability boundary from the closed loop's eigenvalues, accuracy, refusal."""
+import numpy as np
+import pytest
+
+from flexjoint import RAC, RAOFTC, FlexibleJointPlant, simulate, two_link
+from flexjoint.simulation.stepsize import choose_dt, closed_loop_jacobian, rk4_stability_radius
+
+
+def test_rk4_stability_radius_known_values():
+    assert rk4_stability_radius(np.pi) == pytest.approx(2.785293563, rel=1e-8)
+    assert rk4_stability_radius(np.pi / 2 + 1e-12) == pytest.approx(2 * np.sqrt(2), rel=1e-6)
+
+
+def _spectral_radius_rk4(J, h):
+    Z = h * J
+    I = np.eye(J.shape[0])
+    R = I + Z + Z @ Z / 2 + Z @ Z @ Z / 6 + Z @ Z @ Z @ Z / 24
+    return np.max(np.abs(np.linalg.eigvals(R)))
+
+
+@pytest.mark.parametrize("k", [100.0, 1e4, 1e5])
+@pytest.mark.parametrize("spec", [RAOFTC(), RAC()], ids=["raoftc", "rac"])
+def test_boundary_is_where_the_linearised_rk4_map_stops_contracting(ref, dist, k, spec):
+    plant = FlexibleJointPlant(two_link(), K=k)
+    c = choose_dt(plant, spec, ref, dist)
+    assert 0 < c.dt <= 0.5 * c.dt_stable
+    J, _ = closed_loop_jacobian(plant, spec, ref, dist)
+    lam = np.linalg.eigvals(J)
+    if np.any(lam.real > 1e-6):
+        # K = 100: the loop itself is unstable at the start (it diverges, as docs/reproduction.md says);
+        # the boundary still bounds every decaying mode
+        stable = lam[lam.real < 0]
+        assert np.all(rk4_amplification_ok(stable, 0.999 * c.dt_stable))
+        return
+    assert _spectral_radius_rk4(J, 0.999 * c.dt_stable) <= 1.0 + 1e-9
+    assert _spectral_radius_rk4(J, 1.01 * c.dt_stable) > 1.0
+
+
+def rk4_amplification_ok(lam, h):
+    z = lam * h
+    return np.abs(1 + z + z ** 2 / 2 + z ** 3 / 6 + z ** 4 / 24) <= 1 + 1e-9
+
+
+@pytest.mark.parametrize("k", [100.0, 1e4, 1e5])
+def test_user_dt_beyond_the_boundary_is_refused(ref, dist, k):
+    plant = FlexibleJointPlant(two_link(), K=k)
+    c = choose_dt(plant, RAOFTC(), ref, dist)
+    with pytest.raises(ValueError) as ei:
+        simulate(plant, RAOFTC(), ref, dist, T=0.1, dt=1.05 * c.dt_stable)
+    msg = str(ei.value)
+    assert msg.startswith("simulation.dt:") and "stability boundary" in msg
+    assert f"use dt <= {c.dt_stable:.3g} s" in msg
+    assert "\n" not in msg
+
+
+@pytest.mark.parametrize("k, dt_ref", [(1e4, 1e-5), (1e5, 5e-6)])
+def test_auto_dt_meets_the_accuracy_target(ref, dist, k, dt_ref):
+    plant = FlexibleJointPlant(two_link(), K=k)
+    fine = simulate(plant, RAOFTC(), ref, dist, T=1.2, dt=dt_ref, record_every=20)
+    auto = simulate(plant, RAOFTC(), ref, dist, T=1.2)
+    assert auto.settings["simulation"]["dt"] == pytest.approx(choose_dt(plant, RAOFTC(), ref, dist, T=1.2).dt)
+    q = np.column_stack([np.interp(fine.t, auto.t, auto.q[:, i]) for i in range(2)])
+    err = np.max(np.abs(q - fine.q))
+    assert err < 1e-6
+    # and it is not absurdly small: fewer steps than the fine reference by an order of magnitude
+    assert auto.settings["simulation"]["steps"] * 10 < fine.settings["simulation"]["steps"]
+
+
+def test_absurd_gain_makes_the_default_step_unstable_and_is_refused(ref, dist):
+    plant = FlexibleJointPlant(two_link(), K=1e4)
+    with pytest.raises(ValueError, match=r"simulation.dt: 0.0001 s is beyond RK4's stability boundary"):
+        simulate(plant, RAOFTC(Ks=1e9), ref, dist, T=0.1, dt=1e-4)
