@@ -49,6 +49,7 @@ def njit(fn=None, *, inline: bool = False, parallel: bool = False):
     old = numba.config.CACHE_DIR
     numba.config.CACHE_DIR = CACHE_DIR
     try:
-        return numba.njit(cache=True, inline="always" if inline else "never", parallel=parallel)(fn)
+        return numba.njit(cache=True, inline="always" if inline else "never", parallel=parallel,
+                          error_model="numpy")(fn)
     finally:
         numba.config.CACHE_DIR = old

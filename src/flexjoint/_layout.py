@@ -150,6 +150,8 @@ class WorkLayout(NamedTuple):
     w1: int
     w2: int
     f: int        # 3
+    tp: int       # trig block of the plant (true q), 4n
+    tl: int       # trig block of the law (measured q), 4n
     size: int
 
 
@@ -181,5 +183,7 @@ def work_layout(n, n_par):
     w1 = deta + n
     w2 = w1 + n
     f = w2 + n
+    tp = f + 3
+    tl = tp + 4 * n
     return WorkLayout(u, tau_d, meas, ref, M, L, pa, pb, pc, pd, Mh, Mx, MJ, Y, de, qdh, qr_d, qr_dd, alpha, Cqr,
-                      Gh, CqG, deta, w1, w2, f, f + 3)
+                      Gh, CqG, deta, w1, w2, f, tp, tl, tl + 4 * n)

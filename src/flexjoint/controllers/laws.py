@@ -23,7 +23,7 @@ from .._jit import njit
 from .._layout import LAW_L1, LAW_LAM_C, LAW_M1, LAW_SIGMA, law_layout
 from .._linalg import norm, sign, solve_spd
 from ..filters.differential import filter_derivative, filter_initial_state, filter_output
-from ..models.rigid import rigid_Cv, rigid_G, rigid_M, rigid_Y
+from ..models.rigid import rigid_Cv, rigid_G, rigid_M, rigid_trig, rigid_Y
 from ..models.singular_perturbation import h0_kernel
 
 # law kinds
@@ -118,19 +118,20 @@ def law_eval(lp, xc, xco, dxc, dxo, sig, so, w, wl):
         for i in range(n):
             sig[S_Phi + i] = dTf * sign(sig[S_s + i])                        # eq. (67)
 
-    rigid_M(kind, xc, Ph, w, mq, w, wl.Mh)                                   # M_hat
+    rigid_trig(kind, w, mq, w, wl.tl)                                        # cos, sin of measured q
+    rigid_M(kind, xc, Ph, w, wl.tl, w, wl.Mh)                                # M_hat
     for i in range(n):
         for j in range(n):
             w[wl.MJ + i * n + j] = w[wl.Mh + i * n + j]
         w[wl.MJ + i * n + i] += lp[ll.J + i]                                 # M_hat + J
-    rigid_Cv(kind, xc, Ph, w, mq, w, wl.qdh, w, wl.qr_d, w, wl.Cqr)          # C_hat q_r'
-    rigid_G(kind, xc, Ph, lp, ll.mc, w, mq, w, wl.Gh)                        # G_hat
+    rigid_Cv(kind, xc, Ph, w, wl.tl, w, wl.qdh, w, wl.qr_d, w, wl.Cqr)       # C_hat q_r'
+    rigid_G(kind, xc, Ph, lp, ll.mc, w, wl.tl, w, wl.Gh)                     # G_hat
 
     if raoftc:                                                               # eq. (33)
         for i in range(n):
             w[wl.alpha + i] = w[wl.qr_dd + i] + lam_c * sig[S_s + i]        # q_r'' + lambda_c s
         if ll.reading == READING_PAPER:
-            rigid_M(kind, lp, ll.P_true, w, mq, w, wl.Mx)                    # K = lc (M + J) - Ks, TRUE M
+            rigid_M(kind, lp, ll.P_true, w, wl.tl, w, wl.Mx)                 # K = lc (M + J) - Ks, TRUE M
         else:
             for k in range(n * n):
                 w[wl.Mx + k] = w[wl.Mh + k]                                  # K = lc (M_hat + J) - Ks
@@ -149,7 +150,7 @@ def law_eval(lp, xc, xco, dxc, dxo, sig, so, w, wl):
                 acc += w[wl.MJ + i * n + j] * w[wl.qr_dd + j]
             sig[S_us + i] = acc
 
-    rigid_Cv(kind, xc, Ph, w, mq, w, wl.qdh, w, wl.qdh, w, wl.CqG)           # C_hat q'
+    rigid_Cv(kind, xc, Ph, w, wl.tl, w, wl.qdh, w, wl.qdh, w, wl.CqG)        # C_hat q'
     for i in range(n):
         w[wl.CqG + i] += w[wl.Gh + i]
     h0_kernel(n, w, wl.Mh, wl.MJ, lp, ll.J, sig, S_us, w, wl.CqG, sig, S_h0,
@@ -196,7 +197,7 @@ def law_eval(lp, xc, xco, dxc, dxo, sig, so, w, wl):
             w[wl.alpha + i] = w[wl.qr_dd + i] + lam_c * sig[S_s + i]         # Y(q, q', q_r', q_r'' + lc s), (31)
         else:
             w[wl.alpha + i] = w[wl.qr_dd + i]                                # Y(q, q', q_r', q_r''), Slotine-Li
-    rigid_Y(kind, lp, ll.mc, w, mq, w, wl.qdh, w, wl.qr_d, w, wl.alpha, w, wl.Y)
+    rigid_Y(kind, lp, ll.mc, w, wl.tl, w, wl.qdh, w, wl.qr_d, w, wl.alpha, w, wl.Y)
     o = dxo + 2 * n
     sigma = lp[LAW_SIGMA]
     for j in range(npar):

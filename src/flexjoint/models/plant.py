@@ -15,7 +15,7 @@ import numpy as np
 from .._jit import njit
 from .._layout import plant_layout, work_layout
 from .._linalg import solve_spd
-from .rigid import rigid_Cv, rigid_G, rigid_M, rigid_potential
+from .rigid import rigid_Cv, rigid_G, rigid_M, rigid_potential, rigid_trig
 from .two_link import RigidModel
 
 
@@ -84,6 +84,19 @@ class FlexibleJointPlant:
         plant_rhs(self.kernel(), np.ascontiguousarray(x, dtype=float), dx, 0, w, wl)
         return dx
 
+    def step(self, x, u, dt: float, tau_d=None) -> np.ndarray:
+        """The state after ``dt`` s with u (and tau_d) held: one RK4 step of the plant alone.
+
+        A stand-in robot for sampled-data loops (README); the closed-loop
+        engine integrates plant and controller together instead.
+        """
+        x = np.asarray(x, float)
+        k1 = self.rhs(x, u, tau_d)
+        k2 = self.rhs(x + dt / 2 * k1, u, tau_d)
+        k3 = self.rhs(x + dt / 2 * k2, u, tau_d)
+        k4 = self.rhs(x + dt * k3, u, tau_d)
+        return x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
     def energy(self, x) -> float:
         """Kinetic + spring + gravity energy (conserved when u = 0 and w = 0)."""
         return plant_energy(self.kernel(), x)
@@ -98,9 +111,10 @@ def plant_rhs(pp, x, dx, do, w, wl):
     """
     pl = plant_layout(pp)
     n = pl.n
-    rigid_M(pl.kind, pp, pl.P, x, 0, w, wl.M)                              # M(q)
-    rigid_Cv(pl.kind, pp, pl.P, x, 0, x, 2 * n, x, 2 * n, w, wl.pa)        # C(q, q') q'
-    rigid_G(pl.kind, pp, pl.P, pp, pl.mc, x, 0, w, wl.pb)                  # G(q)
+    rigid_trig(pl.kind, x, 0, w, wl.tp)                                    # cos, sin of q
+    rigid_M(pl.kind, pp, pl.P, w, wl.tp, w, wl.M)                          # M(q)
+    rigid_Cv(pl.kind, pp, pl.P, w, wl.tp, x, 2 * n, x, 2 * n, w, wl.pa)    # C(q, q') q'
+    rigid_G(pl.kind, pp, pl.P, pp, pl.mc, w, wl.tp, w, wl.pb)              # G(q)
     for i in range(n):
         Z = pp[pl.K + i] * (x[n + i] - x[i])                               # eq. (3)
         w[wl.pc + i] = Z + w[wl.tau_d + i] - w[wl.pa + i] - w[wl.pb + i]    # eq. (22), w = -tau_d
@@ -116,7 +130,9 @@ def plant_energy(pp, x) -> float:
     n = pl.n
     x = np.asarray(x, float)
     M = np.zeros(n * n)
-    rigid_M(pl.kind, pp, pl.P, x, 0, M, 0)
+    tr = np.zeros(4 * n)
+    rigid_trig(pl.kind, x, 0, tr, 0)
+    rigid_M(pl.kind, pp, pl.P, tr, 0, M, 0)
     M = M.reshape(n, n)
     q, th, qd, thd = x[:n], x[n:2 * n], x[2 * n:3 * n], x[3 * n:4 * n]
     J = pp[pl.J:pl.J + n]

@@ -3,6 +3,9 @@
 Every kernel takes the *identifiable* parameter vector explicitly (array P
 at offset po), so the same code evaluates the true model (true P) and the
 controller's estimate (P_hat, read straight from the controller state).
+The configuration's transcendental terms are computed once per evaluation
+by ``rigid_trig`` (two-link: cos q1, cos q2, sin q2, cos(q1 + q2)) and read
+by M, C, G and Y from that block (``tr`` at offset ``to``).
 Constants that are not estimated (gravity g) come in ``mc``.  Vectors are
 read at offsets of flat arrays, matrices are row-major at an offset; nothing
 is allocated (see flexjoint/_layout.py for why).
@@ -24,10 +27,23 @@ TWO_LINK = 0
 # Two-link arm of section 6 (SPEC section 1 fixes the garbled G).
 # P = (p1, p2, p3, p4, p5), mc = (g,)
 # --------------------------------------------------------------------------
+#: size of the trig block of each kind
+TWO_LINK_NTRIG = 4
+
+
 @njit
-def two_link_M(P, po, q, qo, M, mo):
+def two_link_trig(q, qo, tr, to):
+    """cos q1, cos q2, sin q2, cos(q1 + q2) -> tr[to:to + 4]."""
+    tr[to] = math.cos(q[qo])
+    tr[to + 1] = math.cos(q[qo + 1])
+    tr[to + 2] = math.sin(q[qo + 1])
+    tr[to + 3] = math.cos(q[qo] + q[qo + 1])
+
+
+@njit
+def two_link_M(P, po, tr, to, M, mo):
     """Inertia matrix M(q) of section 6 (row-major 2 x 2 at M[mo:])."""
-    c2 = math.cos(q[qo + 1])
+    c2 = tr[to + 1]
     M[mo] = P[po] + P[po + 1] + 2.0 * P[po + 2] * c2
     M[mo + 1] = P[po + 1] + P[po + 2] * c2
     M[mo + 2] = M[mo + 1]
@@ -35,9 +51,9 @@ def two_link_M(P, po, q, qo, M, mo):
 
 
 @njit
-def two_link_Cv(P, po, q, qo, qd, qdo, v, vo, out, oo):
+def two_link_Cv(P, po, tr, to, qd, qdo, v, vo, out, oo):
     """Centripetal-Coriolis term C(q, q') v of section 6."""
-    s2 = math.sin(q[qo + 1])
+    s2 = tr[to + 2]
     p3 = P[po + 2]
     qd0 = qd[qdo]
     qd1 = qd[qdo + 1]
@@ -48,9 +64,9 @@ def two_link_Cv(P, po, q, qo, qd, qdo, v, vo, out, oo):
 
 
 @njit
-def two_link_C(P, po, q, qo, qd, qdo, C, co):
+def two_link_C(P, po, tr, to, qd, qdo, C, co):
     """Centripetal-Coriolis matrix C(q, q') of section 6 (row-major)."""
-    s2 = math.sin(q[qo + 1])
+    s2 = tr[to + 2]
     p3 = P[po + 2]
     C[co] = -p3 * qd[qdo + 1] * s2
     C[co + 1] = -p3 * (qd[qdo] + qd[qdo + 1]) * s2
@@ -59,16 +75,16 @@ def two_link_C(P, po, q, qo, qd, qdo, C, co):
 
 
 @njit
-def two_link_G(P, po, mc, mco, q, qo, out, oo):
+def two_link_G(P, po, mc, mco, tr, to, out, oo):
     """Gravity vector G(q); SPEC section 1 (the seed's G is garbled)."""
     g = mc[mco]
-    c12 = math.cos(q[qo] + q[qo + 1])
-    out[oo] = P[po + 3] * g * math.cos(q[qo]) + P[po + 4] * g * c12
+    c12 = tr[to + 3]
+    out[oo] = P[po + 3] * g * tr[to] + P[po + 4] * g * c12
     out[oo + 1] = P[po + 4] * g * c12
 
 
 @njit
-def two_link_Y(mc, mco, q, qo, qd, qdo, beta, bo, alpha, ao, Y, yo):
+def two_link_Y(mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo):
     """Regressor of eqs. (31)-(32): Y(q, q', beta, alpha) P = M alpha + C(q, q') beta + G.
 
     ``alpha`` is the acceleration argument (q_r'' + lambda_c s for the improved
@@ -76,10 +92,10 @@ def two_link_Y(mc, mco, q, qo, qd, qdo, beta, bo, alpha, ao, Y, yo):
     argument (q_r').  Rows as in SPEC section 4; Y row-major 2 x 5 at Y[yo:].
     """
     g = mc[mco]
-    c2 = math.cos(q[qo + 1])
-    s2 = math.sin(q[qo + 1])
-    g1 = g * math.cos(q[qo])
-    g12 = g * math.cos(q[qo] + q[qo + 1])
+    c2 = tr[to + 1]
+    s2 = tr[to + 2]
+    g1 = g * tr[to]
+    g12 = g * tr[to + 3]
     a0 = alpha[ao]
     a1 = alpha[ao + 1]
     b0 = beta[bo]
@@ -110,38 +126,50 @@ def two_link_potential(P, po, mc, mco, q, qo):
 # the model is built (models/two_link.py), so the kernels need no error path.
 # --------------------------------------------------------------------------
 @njit
-def rigid_M(kind, P, po, q, qo, M, mo):
+def rigid_trig(kind, q, qo, tr, to):
+    """The configuration's transcendental terms of robot ``kind`` -> tr[to:] (once per evaluation)."""
+    if kind == TWO_LINK:
+        two_link_trig(q, qo, tr, to)
+
+
+def trig_size(kind: int, n: int) -> int:
+    """Entries of the trig block (the work layout reserves 4 n)."""
+    return {TWO_LINK: TWO_LINK_NTRIG}[kind]
+
+
+@njit
+def rigid_M(kind, P, po, tr, to, M, mo):
     """M(q) of robot ``kind`` (Property 1: symmetric positive definite)."""
     if kind == TWO_LINK:
-        two_link_M(P, po, q, qo, M, mo)
+        two_link_M(P, po, tr, to, M, mo)
 
 
 @njit
-def rigid_Cv(kind, P, po, q, qo, qd, qdo, v, vo, out, oo):
+def rigid_Cv(kind, P, po, tr, to, qd, qdo, v, vo, out, oo):
     """C(q, q') v of robot ``kind``."""
     if kind == TWO_LINK:
-        two_link_Cv(P, po, q, qo, qd, qdo, v, vo, out, oo)
+        two_link_Cv(P, po, tr, to, qd, qdo, v, vo, out, oo)
 
 
 @njit
-def rigid_C(kind, P, po, q, qo, qd, qdo, C, co):
+def rigid_C(kind, P, po, tr, to, qd, qdo, C, co):
     """C(q, q') of robot ``kind`` (Property 2: M' - 2C skew-symmetric)."""
     if kind == TWO_LINK:
-        two_link_C(P, po, q, qo, qd, qdo, C, co)
+        two_link_C(P, po, tr, to, qd, qdo, C, co)
 
 
 @njit
-def rigid_G(kind, P, po, mc, mco, q, qo, out, oo):
+def rigid_G(kind, P, po, mc, mco, tr, to, out, oo):
     """G(q) of robot ``kind``."""
     if kind == TWO_LINK:
-        two_link_G(P, po, mc, mco, q, qo, out, oo)
+        two_link_G(P, po, mc, mco, tr, to, out, oo)
 
 
 @njit
-def rigid_Y(kind, mc, mco, q, qo, qd, qdo, beta, bo, alpha, ao, Y, yo):
+def rigid_Y(kind, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo):
     """Regressor Y(q, q', beta, alpha) of robot ``kind`` (Property 3, eq. (31))."""
     if kind == TWO_LINK:
-        two_link_Y(mc, mco, q, qo, qd, qdo, beta, bo, alpha, ao, Y, yo)
+        two_link_Y(mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo)
 
 
 @njit

@@ -78,7 +78,8 @@ def disturbance_eval(levels, seg, dp, t, out, oo):
     """tau_d(t) on segment ``seg``: that segment's constant level plus the sine (dp = [a | omega | phase])."""
     n = levels.shape[1]
     for i in range(n):
-        out[oo + i] = levels[seg, i] + dp[i] * math.sin(dp[n + i] * t + dp[2 * n + i])
+        a = dp[i]
+        out[oo + i] = levels[seg, i] + (a * math.sin(dp[n + i] * t + dp[2 * n + i]) if a != 0.0 else 0.0)
 
 
 def section6_disturbance() -> Disturbance:
