@@ -45,6 +45,14 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--filter-init", choices=["bumpless", "zero"], default="bumpless")
     pp.add_argument("--quiet", action="store_true", help="print only the table")
 
+    sub.add_parser("scenarios", help="list the packaged scenarios")
+
+    pr = sub.add_parser("run", help="run a scenario file (or a packaged scenario's name)")
+    pr.add_argument("scenario", help="a TOML file, or the name of a packaged scenario (see 'flexjoint scenarios')")
+    pr.add_argument("--out", required=True, help="output folder")
+    pr.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a key, e.g. --set plant.stiffness=3000 (VALUE is TOML)")
+
     ps = sub.add_parser("simulate", help="one closed-loop run on the section-6 arm; writes signals and metrics")
     ps.add_argument("--controller", default="ra-oftc", help="ra-oftc or rac (default ra-oftc)")
     ps.add_argument("--reading", default="implementable", help="RA-OFTC reading: implementable or paper")
@@ -102,6 +110,63 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _overrides(data: dict, sets) -> dict:
+    import tomllib
+
+    from ..scenarios.schema import ScenarioError, set_path
+    for item in sets:
+        if "=" not in item:
+            raise ScenarioError(f"--set: expected KEY=VALUE, got {item!r}")
+        key, val = item.split("=", 1)
+        try:
+            v = tomllib.loads(f"v = {val}")["v"]
+        except tomllib.TOMLDecodeError:
+            v = val
+        data = set_path(data, key.strip(), v)
+    return data
+
+
+def _cmd_scenarios(args) -> int:
+    from ..scenarios.schema import load_packaged, packaged
+    for name in packaged():
+        sc = load_packaged(name)
+        print(f"{name:16s} {sc.controller.name:8s} {sc.model.description}")
+    return 0
+
+
+def _cmd_run(args) -> int:
+    import tomllib
+
+    from ..metrics.table1 import table1_metrics
+    from ..report.run import write_run_outputs
+    from ..scenarios.schema import ScenarioError, build, packaged, packaged_data
+    from ..simulation import simulate
+
+    p = Path(args.scenario)
+    if p.is_file():
+        try:
+            data = tomllib.loads(p.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise ScenarioError(f"scenario: {p.name} is not valid TOML ({str(exc).splitlines()[0]})") from None
+        source, base = str(p), p.parent
+    elif args.scenario in packaged():
+        data, source, base = packaged_data(args.scenario), f"packaged:{args.scenario}", None
+    else:
+        raise ScenarioError(f"scenario: no such file {args.scenario!r} (packaged: {', '.join(packaged())})")
+    sc = build(_overrides(data, args.set), source, base)
+    s = sc.model.simulation
+    print(f"flexjoint run: {sc.name} ({sc.controller.name}), T = {s.T:g} s ...", file=sys.stderr, flush=True)
+    r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, T=s.T, dt=s.dt, x0=sc.x0,
+                 record_every=s.record_every, rtol=s.rtol, settings={"scenario": sc.as_dict(),
+                                                                      "controller": sc.controller.settings()})
+    m = table1_metrics(r, sc.reference.peak_amplitude(), sc.metric_settings())
+    written = write_run_outputs(sc, r, m, Path(args.out))
+    for k, v in m.items():
+        print(f"{k:26s} {v}")
+    print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
+    return 0
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from ..simulation.result import DivergenceError
@@ -110,6 +175,10 @@ def main(argv=None) -> int:
             return _cmd_paper(args)
         if args.command == "simulate":
             return _cmd_simulate(args)
+        if args.command == "scenarios":
+            return _cmd_scenarios(args)
+        if args.command == "run":
+            return _cmd_run(args)
     except DivergenceError as exc:
         print(f"flexjoint: error: {exc}", file=sys.stderr)
         return EXIT_DIVERGED

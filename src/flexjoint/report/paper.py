@@ -20,9 +20,8 @@ from .table1 import table1_csv, table1_markdown, table1_rows
 
 def run_paper(scenario: PaperScenario = PaperScenario(), progress=None) -> dict:
     """Run the three controllers on the section-6 scenario; returns results, metrics and timings."""
-    plant = scenario.plant()
-    ref = scenario.reference()
-    dist = scenario.disturbance()
+    base = scenario.scenario()
+    plant, ref, dist, x0 = base.plant, base.reference, base.disturbance, base.x0
     amp = ref.peak_amplitude()
     results, metrics, wall = {}, {}, {}
     ctrls = scenario.controllers()
@@ -30,7 +29,7 @@ def run_paper(scenario: PaperScenario = PaperScenario(), progress=None) -> dict:
         if progress:
             progress(f"[{k + 1}/{len(ctrls)}] simulating {name} (T = {scenario.T} s, dt = {scenario.dt} s)")
         t0 = time.perf_counter()
-        r = simulate(plant, spec, ref, dist, T=scenario.T, dt=scenario.dt,
+        r = simulate(plant, spec, ref, dist, T=scenario.T, dt=scenario.dt, x0=x0,
                      settings={"scenario": scenario.settings(), "controller": spec.settings()})
         wall[name] = time.perf_counter() - t0
         results[name] = r

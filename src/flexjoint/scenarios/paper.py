@@ -11,12 +11,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..controllers.specs import RAC, RAOFTC
 from ..metrics.table1 import MetricSettings
 from ..models.plant import FlexibleJointPlant
-from ..models.two_link import two_link
-from ..simulation.disturbance import Disturbance, section6_disturbance
-from ..simulation.reference import SumOfSines, section6_reference
+from ..simulation.disturbance import Disturbance
+from ..simulation.reference import SumOfSines
 
 #: Table I of the paper (RA-OFTC, RAC), keyed like flexjoint.metrics.table1_metrics.
 #: Units: s, rad (the paper prints overshoot and deviation in 1e-3 rad), Nm.
@@ -62,42 +60,71 @@ TABLE1_ROWS = [
 
 @dataclass(frozen=True)
 class PaperScenario:
-    """Section 6 with SPEC.md's defaults for what the paper leaves open."""
+    """Section 6 as the packaged ``paper.toml`` states it, with the overrides that
+    `flexjoint paper` offers.  Three controller columns: RA-OFTC as printed,
+    RA-OFTC implementable, RAC (same gains: section 6, 'same value for the same
+    parameters')."""
 
-    stiffness: float = 1.0e4          # SPEC default K = 10000 I (not given by the paper)
-    T: float = 3.0                    # SPEC's reading of the figures' time axis
+    stiffness: float = 1.0e4          # default K = 10000 I (not given by the paper)
+    T: float = 3.0                    # our reading of the figures' time axis
     dt: float = 1.0e-4
-    P_hat0_scale: float = 1.0         # SPEC default P_hat(0) = P
-    filter_init: str = "bumpless"     # SPEC default
-    a: float = 0.01                   # SPEC default leakage of (37)
+    P_hat0_scale: float = 1.0         # default P_hat(0) = P
+    filter_init: str = "bumpless"     # default
+    a: float = 0.01                   # default leakage of (37)
     metrics: MetricSettings = field(default_factory=MetricSettings)
 
+    def data(self, controller: str = "ra-oftc", reading: str | None = "implementable") -> dict:
+        from .schema import packaged_data, set_path
+        d = packaged_data("paper")
+        for path, v in (("plant.stiffness", [self.stiffness, self.stiffness]), ("simulation.T", self.T),
+                        ("simulation.dt", self.dt), ("controller.P_hat0_scale", self.P_hat0_scale),
+                        ("controller.gains.a", self.a), ("controller.kind", controller),
+                        ("metrics.band_frac", self.metrics.band_frac), ("metrics.t_dist_on", self.metrics.t_dist_on),
+                        ("metrics.t_dist_off", self.metrics.t_dist_off)):
+            d = set_path(d, path, v)
+        if controller == "ra-oftc":
+            d = set_path(d, "controller.reading", reading)
+            d = set_path(d, "controller.filter_init", self.filter_init)
+        else:
+            c = d["controller"]
+            for k in ("reading", "fast_gains", "filter_init", "regressor"):   # RAC: standard regressor (68)
+                c.pop(k, None)
+            for k in ("m1", "l1", "A1", "B1", "A2", "B2"):
+                c["gains"].pop(k, None)
+        return d
+
+    def scenario(self, controller: str = "ra-oftc", reading: str | None = "implementable"):
+        from .schema import build
+        return build(self.data(controller, reading), "packaged:paper")
+
     def plant(self) -> FlexibleJointPlant:
-        return FlexibleJointPlant(two_link(), K=(self.stiffness, self.stiffness))
+        return self.scenario().plant
 
     def reference(self) -> SumOfSines:
-        return section6_reference()
+        return self.scenario().reference
 
     def disturbance(self) -> Disturbance:
-        return section6_disturbance()
+        return self.scenario().disturbance
+
+    def x0(self) -> np.ndarray:
+        return self.scenario().x0
 
     def controllers(self) -> dict:
         """The three columns: RA-OFTC as printed, RA-OFTC implementable, RAC."""
-        P_hat0 = tuple(np.asarray(two_link().P) * self.P_hat0_scale)
-        common = dict(P_hat0=P_hat0, a=self.a)
         return {
-            "RA-OFTC (paper)": RAOFTC(reading="paper", filter_init=self.filter_init, **common),
-            "RA-OFTC (implementable)": RAOFTC(reading="implementable", filter_init=self.filter_init, **common),
-            "RAC": RAC(**common),
+            "RA-OFTC (paper)": self.scenario("ra-oftc", "paper").controller,
+            "RA-OFTC (implementable)": self.scenario("ra-oftc", "implementable").controller,
+            "RAC": self.scenario("rac", None).controller,
         }
 
     def settings(self) -> dict:
         d = {"stiffness": self.stiffness, "T": self.T, "dt": self.dt, "P_hat0_scale": self.P_hat0_scale,
              "filter_init": self.filter_init, "a": self.a, "metrics": self.metrics.__dict__,
-             "P": list(two_link().P), "J": list(two_link().J), "g": two_link().mc[0],
+             "scenario_file": "packaged:paper (src/flexjoint/scenarios/files/paper.toml)",
              "initial_state": "rest, q(0) = 0, theta(0) = K^-1 G(0)",
              "reference": "q_d,i = 1/(10 pi) sin(10 pi t + pi/6) rad",
-             "disturbance": "3 Nm (joint 1), 2 Nm (joint 2) on [1, 2) s"}
+             "disturbance": "3 Nm (joint 1), 2 Nm (joint 2) on [1, 2) s",
+             "scenario": self.data()}
         return d
 
     def replace(self, **kw) -> "PaperScenario":

@@ -1,0 +1,257 @@
+"""flexjoint speed benchmark: our engine against what a user would otherwise write.
+
+    python benchmarks/run.py [--quick] [--out docs/performance.md]
+
+Measures in one process (warm-up, then the median of --repeat runs):
+  (a) the paper scenario (RA-OFTC implementable, 3 s) on our engine at dt = 1e-4 and at the automatic dt;
+  (b) the same loop with scipy.integrate.solve_ivp (RK45, rtol 1e-6, atol 1e-8, piecewise over the edges),
+      written from the same equations in benchmarks/baselines.py;
+  (c) the same loop with python-control (nlsys / interconnect / input_output_response), if installed;
+  (d) batches of paper-scenario runs with varied stiffness, P (+-20 %) and gains, on all cores, dt = 5e-4;
+  (e) `flexjoint paper` as a whole process, cold (empty numba cache) and warm;
+plus the cost of one right-hand side against its arithmetic floor.
+Accuracy: max |q - q_ref| against DOP853 (rtol = atol = 1e-12, piecewise).
+Writes the table to docs/performance.md with the machine and the command.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import baselines  # noqa: E402
+
+from flexjoint import RAOFTC, simulate  # noqa: E402
+from flexjoint.scenarios.paper import PaperScenario  # noqa: E402
+from flexjoint.simulation.batch import BatchRun, run_batch  # noqa: E402
+from flexjoint.simulation.stepsize import choose_dt  # noqa: E402
+
+
+def timed(fn, repeat):
+    fn()                                        # warm-up (compile, caches)
+    ts = []
+    out = None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        ts.append(time.perf_counter() - t0)
+    return statistics.median(ts), out, len(ts)
+
+
+def max_err(t, q, t_ref, q_ref):
+    qi = np.column_stack([np.interp(t_ref, t, q[:, i]) for i in range(q.shape[1])])
+    return float(np.max(np.abs(qi - q_ref)))
+
+
+def rhs_cost_ns(sc):
+    """ns per closed-loop right-hand side, in a compiled loop (median of 5)."""
+    from numba import njit
+    from flexjoint._layout import work_layout
+    from flexjoint.simulation.engine import closed_loop_rhs, initial_controller_state
+    plant, ref = sc.plant(), sc.reference()
+    pp, lp, rp = plant.kernel(), RAOFTC().kernel(plant), ref.kernel()
+    wl = work_layout(2, 5)
+    w = np.zeros(wl.size)
+    xp = plant.rest_state(np.zeros(2))
+    x = np.concatenate([xp, initial_controller_state(pp, lp, rp, xp)])
+    dx = np.zeros_like(x)
+    sig = np.zeros(40)
+    levels = np.zeros((1, 2))
+    dp = np.zeros(6)
+
+    @njit
+    def loop(N, x, pp, lp, rp, levels, dp, dx, sig, w, wl):
+        for k in range(N):
+            x[0] += 1e-12                       # defeat loop-invariant hoisting
+            closed_loop_rhs(0.1, x, 0, pp, lp, rp, levels, dp, dx, 0, sig, 0, w, wl)
+    loop(10, x, pp, lp, rp, levels, dp, dx, sig, w, wl)
+    N = 200_000
+    ts = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        loop(N, x, pp, lp, rp, levels, dp, dx, sig, w, wl)
+        ts.append((time.perf_counter() - t0) / N * 1e9)
+    return statistics.median(ts)
+
+
+def trig_cost_ns():
+    from numba import njit
+    import math
+
+    @njit
+    def f(N, x):
+        acc = 0.0
+        for k in range(N):
+            acc += math.cos(x[k & 1023])
+        return acc
+
+    @njit
+    def g(N, x):
+        acc = 1.0
+        for k in range(N):
+            acc = acc * 0.999999 + x[k & 1023]    # dependent multiply-add chain: latency-bound scalar flops
+        return acc
+    x = np.random.default_rng(0).random(1024)
+    f(10, x)
+    g(10, x)
+    N = 10_000_000
+    t0 = time.perf_counter()
+    f(N, x)
+    tc = (time.perf_counter() - t0) / N * 1e9
+    t0 = time.perf_counter()
+    g(N, x)
+    tf = (time.perf_counter() - t0) / N * 1e9 / 2    # two flops per iteration
+    return tc, tf
+
+
+def batch_runs(n_runs, seed=0):
+    rng = np.random.default_rng(seed)
+    sc = PaperScenario()
+    ref, dist = sc.reference(), sc.disturbance()
+    from flexjoint import FlexibleJointPlant, two_link
+    P = np.array(two_link().P)
+    runs = []
+    for i in range(n_runs):
+        k = float(rng.choice([3e3, 1e4, 3e4]))
+        plant = FlexibleJointPlant(two_link(P=P * rng.uniform(0.8, 1.2, 5)), K=k)
+        ctrl = RAOFTC(Ks=float(rng.uniform(60, 100)), Lambda=float(rng.uniform(15, 25)), P_hat0=tuple(P))
+        runs.append(BatchRun(plant, ctrl, ref, dist, params={"k": k}))
+    return runs
+
+
+def paper_process(cold: bool):
+    env = dict(os.environ, MPLBACKEND="Agg")
+    with tempfile.TemporaryDirectory() as d:
+        if cold:
+            env["NUMBA_CACHE_DIR"] = str(Path(d) / "numba")
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "flexjoint", "paper", "--out", str(Path(d) / "out"), "--quiet"],
+                       check=True, env=env, capture_output=True)
+        return time.perf_counter() - t0
+
+
+CACHE = HERE / ".cache" / "dop853_reference.npz"
+
+
+def reference_solution(T):
+    """DOP853, rtol = atol = 1e-12, piecewise; cached in benchmarks/.cache (it takes minutes)."""
+    src = (HERE / "baselines.py").read_bytes()
+    import hashlib
+    key = hashlib.sha1(src + repr(T).encode()).hexdigest()
+    if CACHE.exists():
+        d = np.load(CACHE)
+        if str(d["key"]) == key:
+            return d["t"], d["q"], float(d["wall"])
+    print("reference: DOP853, rtol = atol = 1e-12 (minutes; cached afterwards) ...", file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
+    t, x = baselines.run_solve_ivp(T=T, method="DOP853", rtol=1e-12, atol=1e-12)
+    wall = time.perf_counter() - t0
+    CACHE.parent.mkdir(exist_ok=True)
+    np.savez_compressed(CACHE, t=t, q=x[:, :2], wall=wall, key=key)
+    return t, x[:, :2], wall
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--quick", action="store_true", help="fewer repeats of the slow baselines (b), (c)")
+    ap.add_argument("--batch", type=int, default=1000)
+    ap.add_argument("--out", default=str(HERE.parent / "docs" / "performance.md"))
+    args = ap.parse_args(argv)
+    slow_repeat = 1 if args.quick else args.repeat
+    sc = PaperScenario()
+    plant, ref, dist = sc.plant(), sc.reference(), sc.disturbance()
+    T = 3.0
+    rows = []
+    say = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
+
+    t_ref, q_ref, ref_wall = reference_solution(T)
+    keep = np.linspace(0, len(t_ref) - 1, min(len(t_ref), 20000)).astype(int)
+    t_ref, q_ref = t_ref[keep], q_ref[keep]
+
+    say("(b) solve_ivp RK45 ...")
+    wb, (tb, xb), nb = timed(lambda: baselines.run_solve_ivp(T=T, method="RK45", rtol=1e-6, atol=1e-8),
+                             slow_repeat)
+    eb = max_err(tb, xb[:, :2], t_ref, q_ref)
+    rows.append(("(b) scipy solve_ivp RK45, rtol 1e-6, atol 1e-8, piecewise", wb, eb, nb))
+
+    say("(a) flexjoint engine ...")
+    auto = choose_dt(plant, RAOFTC(), ref, dist, T=T)
+    for label, dt in (("(a) flexjoint RK4, dt = 1e-4", 1e-4), (f"(a) flexjoint RK4, automatic dt = {auto.dt:.3g}", None)):
+        wa, ra, na = timed(lambda: simulate(plant, RAOFTC(), ref, dist, T=T, dt=dt), args.repeat)
+        ea = max_err(ra.t, ra.q, t_ref, q_ref)
+        rows.insert(len(rows) - 1, (label, wa, ea, na))
+
+    try:
+        import control  # noqa: F401
+        say("(c) python-control ...")
+        wc, (tc_, qc), nc = timed(lambda: baselines.run_python_control(T=T), slow_repeat)
+        ec = max_err(tc_, qc, t_ref, q_ref)
+        rows.append(("(c) python-control nlsys + interconnect + input_output_response (RK45)", wc, ec, nc))
+    except ImportError:
+        rows.append(("(c) python-control: not installed (pip install control)", float("nan"), float("nan"), 0))
+
+    say("(d) batches ...")
+    batch = []
+    for nrun in (args.batch // 4, args.batch // 2, args.batch):
+        runs = batch_runs(nrun)
+        run_batch(runs[:4], T=T, dt=5e-4)       # warm-up / compile
+        out = run_batch(runs, T=T, dt=5e-4)
+        batch.append((nrun, out.wall_s, nrun / out.wall_s, int(out.table["diverged"].sum())))
+
+    say("(e) flexjoint paper processes ...")
+    cold = paper_process(cold=True)
+    warm = statistics.median([paper_process(cold=False) for _ in range(3)])
+
+    say("right-hand side cost ...")
+    rhs_ns = rhs_cost_ns(sc)
+    cos_ns, flop_ns = trig_cost_ns()
+
+    base = wb
+    lines = []
+    lines.append("# Performance\n")
+    lines.append("Made by `python benchmarks/run.py" + (" --quick" if args.quick else "") + f"` on {time.strftime('%Y-%m-%d')}.")
+    lines.append(f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+                 f"Python {platform.python_version()}, {platform.platform()}.")
+    lines.append("Wall times are medians after a warm-up; ratios are against (b) in the same process. "
+                 f"Accuracy is max |q - q_ref| against DOP853 at rtol = atol = 1e-12 (which took {ref_wall:.1f} s).\n")
+    lines.append("| run | wall (s) | speed-up vs (b) | max error (rad) | repeats |")
+    lines.append("|---|---|---|---|---|")
+    for label, w, e, nrep in rows:
+        lines.append(f"| {label} | {w:.4g} | {base / w:.4g} | {e:.2e} | {nrep} |")
+    lines.append("")
+    lines.append(f"(d) batches of paper-scenario runs (RA-OFTC, K in {{3e3, 1e4, 3e4}}, P within +-20 %, "
+                 f"K_s and Lambda varied), dt = 5e-4, {os.cpu_count()} cores:\n")
+    lines.append("| runs | wall (s) | runs per second | diverged |")
+    lines.append("|---|---|---|---|")
+    for nrun, w, rate, nd in batch:
+        lines.append(f"| {nrun} | {w:.3f} | {rate:.0f} | {nd} |")
+    lin = (batch[-1][1] / batch[-1][0]) / (batch[0][1] / batch[0][0])
+    lines.append(f"\nCost per run at {batch[-1][0]} runs over cost per run at {batch[0][0]}: {lin:.2f} "
+                 "(1.00 is linear).\n")
+    lines.append(f"(e) `flexjoint paper` as a process: cold (empty numba cache) {cold:.1f} s, warm {warm:.1f} s.\n")
+    lines.append("## One right-hand side against its arithmetic floor\n")
+    F, TR, SQ = 450, 12, 3
+    floor = F * flop_ns + TR * cos_ns + SQ * 5.0
+    lines.append(f"Measured: {rhs_ns:.0f} ns per closed-loop right-hand side (plant + RA-OFTC + reference), "
+                 f"{4 * rhs_ns / 1000:.2f} us per RK4 step.")
+    lines.append(f"Count (by hand, docs/performance-notes.md): about {F} floating-point operations, "
+                 f"{TR} sin/cos and {SQ} sqrt per right-hand side.")
+    lines.append(f"This machine: {cos_ns:.1f} ns per cos, {flop_ns:.2f} ns per dependent scalar flop, "
+                 f"so the floor is about {floor:.0f} ns; we are at {rhs_ns / floor:.1f} times it.\n")
+    Path(args.out).write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,58 @@
+"""`flexjoint run FILE`: one scenario's signals (CSV, NPZ), metrics (JSON) and figures, written all at once."""
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from ..metrics.table1 import to_jsonable  # noqa: E402
+from .paper import _json_default  # noqa: E402
+
+
+def run_figure(result, path, title: str) -> None:
+    """Tracking errors (top) and torques (bottom), one column per joint."""
+    n = result.n
+    fig, axes = plt.subplots(2, n, figsize=(4.2 * n, 5.2), dpi=110, layout="constrained", squeeze=False)
+    for i in range(n):
+        ax = axes[0, i]
+        ax.plot(result.t, result.e[:, i] * 1e3, lw=0.9)
+        ax.set_title(f"tracking error, link {i + 1}")
+        ax.set_ylabel("e (1e-3 rad)")
+        ax.grid(alpha=0.3)
+        ax = axes[1, i]
+        ax.plot(result.t, result.u[:, i], lw=0.8, color="C3")
+        ax.set_title(f"torque, joint {i + 1}")
+        ax.set_ylabel("u (Nm)")
+        ax.set_xlabel("t (s)")
+        ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def write_run_outputs(scenario, result, metrics: dict, out: Path) -> list[Path]:
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".flexjoint-", dir=out.parent))
+    try:
+        result.to_csv(tmp / "signals.csv")
+        result.to_npz(tmp / "signals.npz")
+        doc = {"scenario": scenario.as_dict(), "source": scenario.source, "controller": result.settings.get("controller"),
+               "simulation": result.settings.get("simulation"), "metrics": to_jsonable(metrics),
+               "units": {"time": "s", "angle": "rad", "torque": "Nm"}}
+        (tmp / "metrics.json").write_text(json.dumps(doc, indent=2, default=_json_default))
+        run_figure(result, tmp / "run.png", f"{scenario.name}: {result.controller}")
+        out.mkdir(parents=True, exist_ok=True)
+        written = []
+        for f in sorted(tmp.iterdir()):
+            shutil.move(str(f), out / f.name)
+            written.append(out / f.name)
+        return written
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

@@ -1,0 +1,443 @@
+"""Scenario files (TOML): one file names a robot, its stiffness and initial state, a reference,
+a disturbance, a controller with its gains, and the simulation settings.
+
+Validation is strict and kind: an unknown key, a wrong type or an out-of-range
+value stops with ONE line naming the key path and what is allowed, e.g.
+
+    controller.gains.Ks: must be positive definite, got [80, -1]
+
+before anything is written.  Types and unknown keys are checked by pydantic
+(extra keys forbidden); physical ranges by the objects the scenario builds
+(plant, controller spec, reference), whose errors already name the key path.
+"""
+from __future__ import annotations
+
+import copy
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Literal, Union
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+Vec = Union[float, list[float]]
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be run; the message is one line naming the key path."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class PlantModel(_Strict):
+    robot: Literal["two-link"] = "two-link"
+    P: list[float] = Field(default_factory=lambda: [2.90, 0.76, 0.87, 3.04, 0.87])
+    g: float = 9.81
+    J: Vec = Field(default_factory=lambda: [0.1, 0.1])
+    stiffness: Vec = 1.0e4
+
+
+class InitialModel(_Strict):
+    q: Vec = 0.0
+    qdot: Vec = 0.0
+    theta: Union[Literal["rest"], Vec] = "rest"
+    thetadot: Vec = 0.0
+
+
+class SinesModel(_Strict):
+    kind: Literal["sines"]
+    amplitude: Union[float, list[float], list[list[float]]]
+    omega: Union[float, list[float], list[list[float]]]
+    phase: Union[float, list[float], list[list[float]]] = 0.0
+    offset: Vec = 0.0
+
+
+class QuinticModel(_Strict):
+    kind: Literal["quintic"]
+    q0: list[float]
+    q1: list[float]
+    t0: float = 0.0
+    t1: float
+
+
+class CsvModel(_Strict):
+    kind: Literal["csv"]
+    file: str
+    columns: list[str] | None = None
+
+
+ReferenceModel = Annotated[Union[SinesModel, QuinticModel, CsvModel], Field(discriminator="kind")]
+
+
+class PulseModel(_Strict):
+    t_on: float
+    t_off: float
+    amplitude: Vec
+
+
+class StepModel(_Strict):
+    t: float
+    amplitude: Vec
+
+
+class SineDisturbanceModel(_Strict):
+    amplitude: Vec
+    omega: Vec
+    phase: Vec = 0.0
+
+
+class RandomDisturbanceModel(_Strict):
+    """Piecewise-constant torques, uniform in [-amplitude, amplitude], new every ``interval`` s."""
+
+    seed: int = 0
+    t_start: float = 0.0
+    t_end: float
+    interval: float
+    amplitude: Vec
+
+
+class DisturbanceModel(_Strict):
+    pulses: list[PulseModel] = Field(default_factory=list)
+    steps: list[StepModel] = Field(default_factory=list)
+    sine: SineDisturbanceModel | None = None
+    random: RandomDisturbanceModel | None = None
+
+
+class GainsModel(_Strict):
+    Lambda: Vec | None = None
+    Ks: Vec | None = None
+    Gamma: Vec | None = None
+    Gamma_d: Vec | None = None
+    a: Vec | None = None
+    KP: Vec | None = None
+    KD: Vec | None = None
+    lambda_c: float | None = None
+    m1: float | None = None
+    l1: float | None = None
+    A1: Vec | None = None
+    B1: Vec | None = None
+    A2: Vec | None = None
+    B2: Vec | None = None
+    kp: Vec | None = None
+    kv: Vec | None = None
+
+
+class ControllerModel(_Strict):
+    kind: Literal["ra-oftc", "rac"] = "ra-oftc"
+    reading: Literal["paper", "implementable"] | None = None
+    regressor: Literal["improved", "standard"] | None = None
+    fast_gains: Literal["constant", "computed"] | None = None
+    filter_init: Literal["bumpless", "zero"] | None = None
+    sigma: float | None = None
+    h0dot: Literal["zero", "filter"] | None = None
+    h0_filter: float | None = None
+    P_hat0: list[float] | None = None
+    P_hat0_scale: float = 1.0
+    d_hat0: Vec | None = None
+    gains: GainsModel = Field(default_factory=GainsModel)
+
+
+class SimulationModel(_Strict):
+    T: float = 3.0
+    dt: float | None = None
+    record_every: int = 1
+    rtol: float = 1e-6
+
+
+class MetricsModel(_Strict):
+    band_frac: float = 0.05
+    t_dist_on: float = 1.0
+    t_dist_off: float = 2.0
+    rms_sample: float = 1e-3
+
+
+class ScenarioModel(_Strict):
+    name: str = "scenario"
+    description: str = ""
+    plant: PlantModel = Field(default_factory=PlantModel)
+    initial: InitialModel = Field(default_factory=InitialModel)
+    reference: ReferenceModel
+    disturbance: DisturbanceModel = Field(default_factory=DisturbanceModel)
+    controller: ControllerModel = Field(default_factory=ControllerModel)
+    simulation: SimulationModel = Field(default_factory=SimulationModel)
+    metrics: MetricsModel = Field(default_factory=MetricsModel)
+
+
+# ---------------------------------------------------------------------------
+def _fmt_input(v) -> str:
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt_input(x) for x in v) + "]"
+    if isinstance(v, float):
+        return f"{v:g}"
+    return repr(v)
+
+
+def _allowed(model_cls, loc) -> list[str]:
+    cls = model_cls
+    for part in loc[:-1]:
+        if isinstance(part, int) or cls is None:
+            continue
+        f = cls.model_fields.get(str(part)) if hasattr(cls, "model_fields") else None
+        if f is None:
+            # discriminated-union member names appear in the location (e.g. 'sines')
+            members = {"sines": SinesModel, "quintic": QuinticModel, "csv": CsvModel}
+            cls = members.get(str(part), cls)
+            continue
+        ann = f.annotation
+        nxt = None
+        for cand in (ann, *getattr(ann, "__args__", ())):
+            for c in (cand, *getattr(cand, "__args__", ())):
+                if isinstance(c, type) and issubclass(c, BaseModel):
+                    nxt = c
+        cls = nxt
+    return sorted(cls.model_fields) if cls is not None and hasattr(cls, "model_fields") else []
+
+
+def one_line(err: ValidationError) -> str:
+    """The first pydantic error as 'key.path: what is allowed, got X'."""
+    errs = err.errors()
+    e = errs[0]
+
+    def is_tag(p):
+        p = str(p)
+        return (p in ("sines", "quintic", "csv", "float", "int", "str", "list", "bool")
+                or "[" in p or p.startswith(("function", "literal", "union", "nullable")))
+    loc = [p for p in e["loc"] if isinstance(p, int) or not is_tag(p)]
+    path = ".".join(str(p) if not isinstance(p, int) else f"[{p}]" for p in loc).replace(".[", "[")
+    kind = e["type"]
+    same = [x for x in errs if [p for p in x["loc"] if isinstance(p, int) or not is_tag(p)] == loc]
+    if kind == "union_tag_invalid":
+        tags = e.get("ctx", {}).get("expected_tags", "")
+        got = e.get("ctx", {}).get("tag", e.get("input"))
+        return f"{path}.kind: must be one of {tags}, got {_fmt_input(got)}"
+    if len(same) > 1 and all(x["type"] not in ("extra_forbidden", "missing") for x in same):
+        wants = sorted({x["type"].split("_")[0] for x in same})
+        what = {"float": "a number", "list": "a list of numbers", "int": "an integer", "literal": "a keyword",
+                "string": "a string"}
+        return (f"{path}: must be " + " or ".join(what.get(w, w) for w in wants)
+                + f", got {_fmt_input(e.get('input'))}")
+    if kind == "extra_forbidden":
+        allowed = _allowed(ScenarioModel, e["loc"])
+        return f"{path}: unknown key; allowed here: {', '.join(allowed)}"
+    if kind == "missing":
+        return f"{path}: required key is missing"
+    if kind in ("union_tag_invalid", "literal_error"):
+        return f"{path}: {e['msg'].lower()}, got {_fmt_input(e.get('input'))}"
+    return f"{path}: {e['msg'].lower()}, got {_fmt_input(e.get('input'))}"
+
+
+@dataclass
+class Scenario:
+    """A validated scenario and the objects it builds (plant, controller spec, reference, disturbance)."""
+
+    model: ScenarioModel
+    source: str
+    plant: object
+    controller: object
+    reference: object
+    disturbance: object
+    x0: np.ndarray
+
+    @property
+    def name(self) -> str:
+        return self.model.name
+
+    def as_dict(self) -> dict:
+        return self.model.model_dump(mode="json")
+
+    def metric_settings(self):
+        from ..metrics.table1 import MetricSettings
+        m = self.model.metrics
+        return MetricSettings(band_frac=m.band_frac, t_dist_on=m.t_dist_on, t_dist_off=m.t_dist_off,
+                              rms_sample=m.rms_sample)
+
+
+def _vec(label, v, n):
+    arr = np.atleast_1d(np.asarray(v, float))
+    if arr.size == 1:
+        arr = np.full(n, arr[0])
+    if arr.shape != (n,):
+        raise ScenarioError(f"{label}: needs 1 or {n} entries, got {_fmt_input(np.atleast_1d(v).tolist())}")
+    return arr
+
+
+def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> Scenario:
+    """Validate a scenario dict and build its objects; raises ScenarioError (one line)."""
+    from ..controllers.specs import RAC, RAOFTC
+    from ..models.plant import FlexibleJointPlant
+    from ..models.two_link import two_link
+    from ..simulation.disturbance import Disturbance, Pulse
+    from ..simulation.reference import Quintic, SampledReference, SumOfSines
+
+    try:
+        m = ScenarioModel.model_validate(data)
+    except ValidationError as exc:
+        raise ScenarioError(one_line(exc)) from None
+    try:
+        pm = m.plant
+        if pm.g <= 0:
+            raise ScenarioError(f"plant.g: must be positive, got {pm.g:g}")
+        rigid = two_link(P=pm.P, g=pm.g, J=tuple(_vec("plant.J", pm.J, 2)))
+        n = rigid.n
+        plant = FlexibleJointPlant(rigid, K=tuple(np.atleast_1d(np.asarray(pm.stiffness, float))))
+
+        # reference
+        r = m.reference
+        if isinstance(r, SinesModel):
+            def grid(label, v):
+                a = np.asarray(v, float)
+                if a.ndim == 0:
+                    a = np.full((n, 1), float(a))
+                elif a.ndim == 1:
+                    a = a.reshape(n, 1) if a.size == n else np.tile(a, (n, 1))
+                if a.shape[0] != n:
+                    raise ScenarioError(f"reference.{label}: needs {n} rows (one per joint), got {a.shape[0]}")
+                return a
+            amp = grid("amplitude", r.amplitude)
+            om = np.broadcast_to(grid("omega", r.omega), amp.shape)
+            ph = np.broadcast_to(grid("phase", r.phase), amp.shape)
+            if np.any(om < 0):
+                raise ScenarioError(f"reference.omega: must be >= 0 rad/s, got {_fmt_input(om.ravel().tolist())}")
+            ref = SumOfSines(amp.tolist(), om.tolist(), ph.tolist(), _vec("reference.offset", r.offset, n).tolist())
+        elif isinstance(r, QuinticModel):
+            ref = Quintic(tuple(_vec("reference.q0", r.q0, n)), tuple(_vec("reference.q1", r.q1, n)), r.t0, r.t1)
+        else:
+            p = Path(r.file)
+            if not p.is_absolute() and base_dir is not None:
+                p = base_dir / p
+            ref = SampledReference.from_csv(p, r.columns)
+            if ref.n != n:
+                raise ScenarioError(f"reference.columns: needs {n} joint columns, got {ref.n}")
+
+        # disturbance
+        d = m.disturbance
+        pulses = [Pulse(p.t_on, p.t_off, tuple(_vec(f"disturbance.pulses[{i}].amplitude", p.amplitude, n)))
+                  for i, p in enumerate(d.pulses)]
+        big = 1e300
+        pulses += [Pulse(s.t, big, tuple(_vec(f"disturbance.steps[{i}].amplitude", s.amplitude, n)))
+                   for i, s in enumerate(d.steps)]
+        if d.random is not None:
+            rd = d.random
+            if not (rd.interval > 0 and rd.t_end > rd.t_start):
+                raise ScenarioError("disturbance.random: needs interval > 0 and t_end > t_start")
+            rng = np.random.default_rng(rd.seed)
+            amp_r = _vec("disturbance.random.amplitude", rd.amplitude, n)
+            t = rd.t_start
+            while t < rd.t_end - 1e-12:
+                t2 = min(rd.t_end, t + rd.interval)
+                pulses.append(Pulse(t, t2, tuple(rng.uniform(-1, 1, n) * amp_r)))
+                t = t2
+        sine = {}
+        if d.sine is not None:
+            sine = dict(sine_amplitude=tuple(_vec("disturbance.sine.amplitude", d.sine.amplitude, n)),
+                        sine_omega=tuple(_vec("disturbance.sine.omega", d.sine.omega, n)),
+                        sine_phase=tuple(_vec("disturbance.sine.phase", d.sine.phase, n)))
+        dist = Disturbance(n=n, pulses=tuple(pulses), **sine)
+
+        # controller
+        c = m.controller
+        kw = {k: v for k, v in c.gains.model_dump().items() if v is not None}
+        for k in ("sigma", "d_hat0"):
+            if getattr(c, k) is not None:
+                kw[k] = getattr(c, k)
+        if c.P_hat0 is not None:
+            kw["P_hat0"] = tuple(c.P_hat0)
+        elif c.P_hat0_scale != 1.0:
+            kw["P_hat0"] = tuple(np.asarray(rigid.P) * c.P_hat0_scale)
+        if c.kind == "ra-oftc":
+            for k in ("reading", "regressor", "fast_gains", "filter_init"):
+                if getattr(c, k) is not None:
+                    kw[k] = getattr(c, k)
+            for k in ("h0dot", "h0_filter"):
+                if getattr(c, k) is not None:
+                    raise ScenarioError(f"controller.{k}: only for kind = 'rac'")
+            for k in ("kp", "kv") if c.fast_gains != "computed" else ():
+                if k in kw and c.fast_gains is None:
+                    pass
+            spec = RAOFTC(**kw)
+        else:
+            for k in ("reading", "fast_gains", "filter_init"):
+                if getattr(c, k) is not None:
+                    raise ScenarioError(f"controller.{k}: only for kind = 'ra-oftc'")
+            for k in ("m1", "l1", "A1", "B1", "A2", "B2", "kp", "kv"):
+                if k in kw:
+                    raise ScenarioError(f"controller.gains.{k}: not a gain of RAC")
+            for k in ("regressor", "h0dot", "h0_filter"):
+                if getattr(c, k) is not None:
+                    kw[k] = getattr(c, k)
+            spec = RAC(**kw)
+        spec.kernel(plant)          # validates every gain, naming controller.gains.*
+
+        # initial state
+        ini = m.initial
+        q0 = _vec("initial.q", ini.q, n)
+        qd0 = _vec("initial.qdot", ini.qdot, n)
+        if isinstance(ini.theta, str):
+            th0 = plant.rest_state(q0)[n:2 * n]
+        else:
+            th0 = _vec("initial.theta", ini.theta, n)
+        thd0 = _vec("initial.thetadot", ini.thetadot, n)
+        x0 = np.concatenate([q0, th0, qd0, thd0])
+
+        s = m.simulation
+        if not s.T > 0:
+            raise ScenarioError(f"simulation.T: must be positive, got {s.T:g}")
+        if s.dt is not None and not (0 < s.dt <= s.T):
+            raise ScenarioError(f"simulation.dt: must be in (0, T = {s.T:g}] s, got {s.dt:g}")
+        if s.record_every < 1:
+            raise ScenarioError(f"simulation.record_every: must be >= 1, got {s.record_every}")
+        if not 0 < m.metrics.band_frac < 1:
+            raise ScenarioError(f"metrics.band_frac: must be in (0, 1), got {m.metrics.band_frac:g}")
+    except ScenarioError:
+        raise
+    except (ValueError, FileNotFoundError) as exc:
+        raise ScenarioError(str(exc).splitlines()[0]) from None
+    return Scenario(m, source, plant, spec, ref, dist, x0)
+
+
+def load(path) -> Scenario:
+    """Read and validate a scenario TOML file (or a packaged scenario's name)."""
+    p = Path(path)
+    if not p.exists() and str(path) in packaged():
+        return load_packaged(str(path))
+    if not p.is_file():
+        raise ScenarioError(f"scenario: no such file {str(path)!r} (packaged scenarios: {', '.join(packaged())})")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"scenario: {p.name} is not valid TOML ({exc})") from None
+    return build(data, str(p), p.parent)
+
+
+def packaged() -> list[str]:
+    """Names of the scenarios shipped with flexjoint."""
+    return sorted(f.name[:-5] for f in resources.files(__package__).joinpath("files").iterdir()
+                  if f.name.endswith(".toml"))
+
+
+def packaged_data(name: str) -> dict:
+    f = resources.files(__package__).joinpath("files", f"{name}.toml")
+    return tomllib.loads(f.read_text())
+
+
+def load_packaged(name: str) -> Scenario:
+    if name not in packaged():
+        raise ScenarioError(f"scenario: no packaged scenario {name!r}; packaged: {', '.join(packaged())}")
+    return build(packaged_data(name), f"packaged:{name}")
+
+
+def set_path(data: dict, path: str, value) -> dict:
+    """A copy of ``data`` with the dotted key ``path`` set to ``value`` (for sweeps and CLI overrides)."""
+    out = copy.deepcopy(data)
+    cur = out
+    parts = path.split(".")
+    for p in parts[:-1]:
+        if not isinstance(cur.get(p, {}), dict):
+            raise ScenarioError(f"{path}: {p} is not a table")
+        cur = cur.setdefault(p, {})
+    cur[parts[-1]] = value
+    return out
