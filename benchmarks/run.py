@@ -49,8 +49,9 @@ def timed(fn, repeat):
 
 
 def max_err(t, q, t_ref, q_ref):
-    qi = np.column_stack([np.interp(t_ref, t, q[:, i]) for i in range(q.shape[1])])
-    return float(np.max(np.abs(qi - q_ref)))
+    """max |q - q_ref| at the run's own output times (the dense reference is interpolated onto them)."""
+    ri = np.column_stack([np.interp(t, t_ref, q_ref[:, i]) for i in range(q.shape[1])])
+    return float(np.max(np.abs(q - ri)))
 
 
 def rhs_cost_ns(sc):
@@ -101,9 +102,21 @@ def trig_cost_ns():
         for k in range(N):
             acc = acc * 0.999999 + x[k & 1023]    # dependent multiply-add chain: latency-bound scalar flops
         return acc
+
+    @njit
+    def h(N, x):
+        a = b = c = d = 1.0                       # four independent chains: throughput-bound scalar flops
+        for k in range(N):
+            v = x[k & 1023]
+            a = a * 0.999999 + v
+            b = b * 0.999998 + v
+            c = c * 0.999997 + v
+            d = d * 0.999996 + v
+        return a + b + c + d
     x = np.random.default_rng(0).random(1024)
     f(10, x)
     g(10, x)
+    h(10, x)
     N = 10_000_000
     t0 = time.perf_counter()
     f(N, x)
@@ -111,7 +124,10 @@ def trig_cost_ns():
     t0 = time.perf_counter()
     g(N, x)
     tf = (time.perf_counter() - t0) / N * 1e9 / 2    # two flops per iteration
-    return tc, tf
+    t0 = time.perf_counter()
+    h(N, x)
+    tt = (time.perf_counter() - t0) / N * 1e9 / 8    # eight flops per iteration
+    return tc, tf, tt
 
 
 def batch_runs(n_runs, seed=0):
@@ -122,7 +138,7 @@ def batch_runs(n_runs, seed=0):
     P = np.array(two_link().P)
     runs = []
     for i in range(n_runs):
-        k = float(rng.choice([3e3, 1e4, 3e4]))
+        k = float(rng.choice([5e3, 1e4, 3e4]))
         plant = FlexibleJointPlant(two_link(P=P * rng.uniform(0.8, 1.2, 5)), K=k)
         ctrl = RAOFTC(Ks=float(rng.uniform(60, 100)), Lambda=float(rng.uniform(15, 25)), P_hat0=tuple(P))
         runs.append(BatchRun(plant, ctrl, ref, dist, params={"k": k}))
@@ -176,8 +192,10 @@ def main(argv=None):
     say = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
 
     t_ref, q_ref, ref_wall = reference_solution(T)
-    keep = np.linspace(0, len(t_ref) - 1, min(len(t_ref), 20000)).astype(int)
-    t_ref, q_ref = t_ref[keep], q_ref[keep]
+    # the reference's own steps are about 1e-5 s apart: linear interpolation onto other times errs by
+    # about dt^2 / 8 |q''| < 1e-9 rad, below every error reported here
+    t_ref, uniq = np.unique(t_ref, return_index=True)
+    q_ref = q_ref[uniq]
 
     say("(b) solve_ivp RK45 ...")
     wb, (tb, xb), nb = timed(lambda: baselines.run_solve_ivp(T=T, method="RK45", rtol=1e-6, atol=1e-8),
@@ -215,7 +233,7 @@ def main(argv=None):
 
     say("right-hand side cost ...")
     rhs_ns = rhs_cost_ns(sc)
-    cos_ns, flop_ns = trig_cost_ns()
+    cos_ns, flop_ns, flop_tp_ns = trig_cost_ns()
 
     base = wb
     lines = []
@@ -230,7 +248,7 @@ def main(argv=None):
     for label, w, e, nrep in rows:
         lines.append(f"| {label} | {w:.4g} | {base / w:.4g} | {e:.2e} | {nrep} |")
     lines.append("")
-    lines.append(f"(d) batches of paper-scenario runs (RA-OFTC, K in {{3e3, 1e4, 3e4}}, P within +-20 %, "
+    lines.append(f"(d) batches of paper-scenario runs (RA-OFTC, K in {{5e3, 1e4, 3e4}}, P within +-20 %, "
                  f"K_s and Lambda varied), dt = 5e-4, {os.cpu_count()} cores:\n")
     lines.append("| runs | wall (s) | runs per second | diverged |")
     lines.append("|---|---|---|---|")
@@ -241,14 +259,18 @@ def main(argv=None):
                  "(1.00 is linear).\n")
     lines.append(f"(e) `flexjoint paper` as a process: cold (empty numba cache) {cold:.1f} s, warm {warm:.1f} s.\n")
     lines.append("## One right-hand side against its arithmetic floor\n")
-    F, TR, SQ = 450, 12, 3
-    floor = F * flop_ns + TR * cos_ns + SQ * 5.0
+    F, TR, SQ = 380, 12, 3
+    floor_lat = F * flop_ns + TR * cos_ns + SQ * 5.0
+    floor_tp = F * flop_tp_ns + TR * cos_ns + SQ * 5.0
     lines.append(f"Measured: {rhs_ns:.0f} ns per closed-loop right-hand side (plant + RA-OFTC + reference), "
                  f"{4 * rhs_ns / 1000:.2f} us per RK4 step.")
     lines.append(f"Count (by hand, docs/performance-notes.md): about {F} floating-point operations, "
                  f"{TR} sin/cos and {SQ} sqrt per right-hand side.")
-    lines.append(f"This machine: {cos_ns:.1f} ns per cos, {flop_ns:.2f} ns per dependent scalar flop, "
-                 f"so the floor is about {floor:.0f} ns; we are at {rhs_ns / floor:.1f} times it.\n")
+    lines.append(f"This machine: {cos_ns:.1f} ns per cos; {flop_ns:.2f} ns per flop in a dependent chain "
+                 f"(latency-bound), {flop_tp_ns:.2f} ns per flop in independent chains (throughput-bound).")
+    lines.append(f"Floor, latency-bound: {floor_lat:.0f} ns (we are at {rhs_ns / floor_lat:.2f} times it); "
+                 f"throughput-bound: {floor_tp:.0f} ns (we are at {rhs_ns / floor_tp:.2f} times it). The truth lies "
+                 "between: the law's arithmetic is partly parallel, partly a chain.\n")
     Path(args.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

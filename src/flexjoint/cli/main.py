@@ -53,6 +53,29 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a key, e.g. --set plant.stiffness=3000 (VALUE is TOML)")
 
+    pw = sub.add_parser("sweep", help="run a sweep file (grid / random over key paths); one Parquet row per run")
+    pw.add_argument("sweep", help="a sweep TOML file (or a scenario file / packaged name, with --grid)")
+    pw.add_argument("--out", default=None, help="Parquet file (default: SWEEP.parquet in the current folder)")
+    pw.add_argument("--grid", action="append", default=[], metavar="KEY=[V1,V2,...]",
+                    help="add a grid axis, e.g. --grid plant.stiffness=[1000,3000,10000]")
+    pw.add_argument("--controllers", default=None, help="comma list, e.g. ra-oftc,rac")
+    pw.add_argument("--dask", default=None, metavar="ADDRESS", help="run on this Dask scheduler")
+    pw.add_argument("--chunk", type=_positive(int), default=16, help="runs per compiled batch call")
+    pw.add_argument("--dt", type=_positive(), default=None, help="one RK4 step for every run")
+    pw.add_argument("--quiet", action="store_true")
+
+    pl = sub.add_parser("plot", help="draw a sweep: stability map or metric against parameter")
+    pl.add_argument("parquet")
+    pl.add_argument("--out", default=None, help="PNG (default: next to the Parquet file)")
+    pl.add_argument("--metric", default="rms[all]")
+    pl.add_argument("--x", default=None, help="swept key on the x axis")
+    pl.add_argument("--y", default=None, help="swept key on the y axis")
+
+    pt = sub.add_parser("study", help="run a packaged study (sweep + figure + findings)")
+    pt.add_argument("name", help="stiffness, uncertainty, filter, disturbance, reproduction (or 'list')")
+    pt.add_argument("--out", default="results/studies", help="output folder")
+    pt.add_argument("--dask", default=None, metavar="ADDRESS")
+
     ps = sub.add_parser("simulate", help="one closed-loop run on the section-6 arm; writes signals and metrics")
     ps.add_argument("--controller", default="ra-oftc", help="ra-oftc or rac (default ra-oftc)")
     ps.add_argument("--reading", default="implementable", help="RA-OFTC reading: implementable or paper")
@@ -167,6 +190,54 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    import tomllib
+
+    from ..scenarios.schema import ScenarioError
+    from ..studies.sweep import load_sweep, run_sweep
+    spec = load_sweep(args.sweep)
+    for g in args.grid:
+        if "=" not in g:
+            raise ScenarioError(f"--grid: expected KEY=[V1,V2,...], got {g!r}")
+        k, v = g.split("=", 1)
+        try:
+            vals = tomllib.loads(f"v = {v}")["v"]
+        except tomllib.TOMLDecodeError:
+            raise ScenarioError(f"--grid {k}: values must be a TOML list like [1, 2, 3], got {v!r}") from None
+        if not isinstance(vals, list) or not vals:
+            raise ScenarioError(f"--grid {k}: values must be a non-empty list, got {v!r}")
+        spec.grid[k.strip()] = vals
+    if args.controllers:
+        spec.controllers = [c.strip() for c in args.controllers.split(",")]
+        for c in spec.controllers:
+            if c not in ("ra-oftc", "rac"):
+                raise ScenarioError(f"--controllers: unknown controller {c!r}; choose from ra-oftc, rac")
+    out = Path(args.out or f"{Path(args.sweep).stem}.parquet")
+    df = run_sweep(spec, out, chunk=args.chunk, dask_address=args.dask, progress=not args.quiet, dt=args.dt)
+    nd = int(df["diverged"].fillna(False).astype(bool).sum()) if "diverged" in df else 0
+    print(f"{len(df)} runs in {out} ({nd} diverged)")
+    return 0
+
+
+def _cmd_plot(args) -> int:
+    import pandas as pd
+
+    from ..studies.plot import plot_sweep
+    p = Path(args.parquet)
+    if not p.exists():
+        raise FileNotFoundError(f"plot: no such file {str(p)!r}")
+    df = pd.read_parquet(p)
+    out = Path(args.out or p.with_suffix(".png"))
+    plot_sweep(df, out, metric=args.metric, x=args.x, y=args.y)
+    print(f"wrote {out}")
+    return 0
+
+
+def _cmd_study(args) -> int:
+    from ..studies.catalogue import run_study
+    return run_study(args.name, Path(args.out), dask_address=args.dask)
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from ..simulation.result import DivergenceError
@@ -179,6 +250,12 @@ def main(argv=None) -> int:
             return _cmd_scenarios(args)
         if args.command == "run":
             return _cmd_run(args)
+        if args.command == "sweep":
+            return _cmd_sweep(args)
+        if args.command == "plot":
+            return _cmd_plot(args)
+        if args.command == "study":
+            return _cmd_study(args)
     except DivergenceError as exc:
         print(f"flexjoint: error: {exc}", file=sys.stderr)
         return EXIT_DIVERGED

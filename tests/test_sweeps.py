@@ -1,0 +1,139 @@
+"""Sweeps: expansion, resumability, Parquet rows, a real Dask LocalCluster, plots."""
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from flexjoint.scenarios.schema import ScenarioError, packaged_data
+from flexjoint.studies.sweep import SweepSpec, _run_chunk, expand, finished_ids, load_sweep, run_sweep
+
+SWEEP = """
+base = "paper"
+controllers = ["ra-oftc", "rac"]
+[set]
+"simulation.T" = 0.6
+"simulation.dt" = 2e-4
+"metrics.t_dist_on" = 0.4
+"metrics.t_dist_off" = 0.5
+[grid]
+"plant.stiffness" = [300.0, 3000.0, 10000.0]
+"controller.gains.Ks" = [60.0, 80.0]
+"""
+
+
+@pytest.fixture
+def sweep_file(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text(SWEEP)
+    return f
+
+
+def test_grid_expansion(sweep_file):
+    spec = load_sweep(sweep_file)
+    pts = expand(spec)
+    assert len(pts) == 3 * 2 * 2
+    assert len({p["run_id"] for p in pts}) == 12
+    ks = sorted({p["params"]["plant.stiffness"] for p in pts})
+    assert ks == [300.0, 3000.0, 10000.0]
+    rac = [p for p in pts if p["params"]["controller.kind"] == "rac"]
+    assert all("reading" not in p["data"]["controller"] for p in rac)
+
+
+def test_random_samples_are_seeded():
+    d = packaged_data("paper")
+    a = expand(SweepSpec(d, None, ranges={"controller.gains.Ks": [60.0, 100.0]}, samples=5, seed=4))
+    b = expand(SweepSpec(d, None, ranges={"controller.gains.Ks": [60.0, 100.0]}, samples=5, seed=4))
+    c = expand(SweepSpec(d, None, ranges={"controller.gains.Ks": [60.0, 100.0]}, samples=5, seed=5))
+    va = [p["params"]["controller.gains.Ks"] for p in a]
+    assert va == [p["params"]["controller.gains.Ks"] for p in b]
+    assert va != [p["params"]["controller.gains.Ks"] for p in c]
+    assert all(60.0 <= v <= 100.0 for v in va)
+
+
+def test_bad_sweep_files(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text('base = "paper"\n[grid]\n"plant.stiffness" = 5\n')
+    with pytest.raises(ScenarioError, match="sweep.grid.plant.stiffness: must be a non-empty list"):
+        load_sweep(f)
+    f.write_text('base = "nope"\n')
+    with pytest.raises(ScenarioError, match="sweep.base: no such scenario 'nope'"):
+        load_sweep(f)
+    f.write_text('base = "paper"\n[grdi]\n')
+    with pytest.raises(ScenarioError, match="sweep.grdi: unknown key"):
+        load_sweep(f)
+
+
+def test_sweep_rows_and_resume(sweep_file, tmp_path):
+    out = tmp_path / "s.parquet"
+    spec = load_sweep(sweep_file)
+    df = run_sweep(spec, out, chunk=5, progress=False)
+    assert len(df) == 12 and out.exists()
+    assert set(df["param:plant.stiffness"]) == {300.0, 3000.0, 10000.0}
+    soft = df[df["param:plant.stiffness"] == 300.0]
+    assert soft["diverged"].all() and (soft["t_diverged"] > 0).all()
+    stiff = df[df["param:plant.stiffness"] == 10000.0]
+    assert not stiff["diverged"].any() and stiff["rms[all]"].notna().all()
+    # a rerun skips everything
+    before = sorted(p.name for p in (tmp_path / "s.parquet.parts").glob("part-*.parquet"))
+    df2 = run_sweep(spec, out, chunk=5, progress=False)
+    after = sorted(p.name for p in (tmp_path / "s.parquet.parts").glob("part-*.parquet"))
+    assert before == after and len(df2) == 12
+
+
+def test_killed_sweep_completes_the_rest(sweep_file, tmp_path):
+    """Simulate a kill: only the first chunk's part exists; the rerun finishes exactly the missing runs."""
+    spec = load_sweep(sweep_file)
+    pts = expand(spec)
+    parts = tmp_path / "k.parquet.parts"
+    parts.mkdir()
+    rows = _run_chunk(pts[:4], None)
+    pd.DataFrame(rows).to_parquet(parts / "part-00000-1.parquet", index=False)
+    (parts / ".part-00001-1.tmp").write_bytes(b"half-written")   # a part cut short by the kill
+    assert finished_ids(parts) == {p["run_id"] for p in pts[:4]}
+    df = run_sweep(spec, tmp_path / "k.parquet", chunk=4, progress=False)
+    assert sorted(df["run_id"]) == sorted(p["run_id"] for p in pts)
+    full = run_sweep(spec, tmp_path / "full.parquet", chunk=12, progress=False)
+    cols = ["run_id", "rms[all]", "diverged"]
+    a = df[cols].sort_values("run_id").reset_index(drop=True)
+    b = full[cols].sort_values("run_id").reset_index(drop=True)
+    pd.testing.assert_frame_equal(a, b)
+
+
+def test_refused_points_get_a_row(tmp_path):
+    d = packaged_data("paper")
+    d["simulation"]["T"] = 0.2
+    spec = SweepSpec(d, None, grid={"plant.stiffness": [-1.0, 1e4]})
+    df = run_sweep(spec, tmp_path / "r.parquet", progress=False)
+    bad = df[df["param:plant.stiffness"] == -1.0].iloc[0]
+    assert bad["error"].startswith("plant.stiffness: must be positive")
+
+
+def test_dask_localcluster_gives_the_same_rows(sweep_file, tmp_path):
+    from distributed import LocalCluster
+    spec = load_sweep(sweep_file)
+    local = run_sweep(spec, tmp_path / "l.parquet", chunk=4, progress=False)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        dk = run_sweep(spec, tmp_path / "d.parquet", chunk=4, progress=False, dask_address=cluster.scheduler_address)
+    cols = ["run_id", "rms[all]", "max_torque[1]", "diverged", "t_diverged"]
+    pd.testing.assert_frame_equal(local[cols].sort_values("run_id").reset_index(drop=True),
+                                  dk[cols].sort_values("run_id").reset_index(drop=True))
+
+
+def test_cli_sweep_and_plot(sweep_file, tmp_path):
+    env = dict(os.environ, MPLBACKEND="Agg")
+    out = tmp_path / "c.parquet"
+    p = subprocess.run([sys.executable, "-m", "flexjoint", "sweep", str(sweep_file), "--out", str(out), "--quiet"],
+                       capture_output=True, text=True, env=env, timeout=600)
+    assert p.returncode == 0, p.stderr
+    assert "12 runs" in p.stdout and "diverged" in p.stdout
+    png = tmp_path / "c.png"
+    p = subprocess.run([sys.executable, "-m", "flexjoint", "plot", str(out), "--out", str(png)],
+                       capture_output=True, text=True, env=env, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert png.stat().st_size > 20_000
+    p = subprocess.run([sys.executable, "-m", "flexjoint", "plot", str(out), "--metric", "nope"],
+                       capture_output=True, text=True, env=env, timeout=300)
+    assert p.returncode == 2 and "plot.metric: no column 'nope'" in p.stderr
