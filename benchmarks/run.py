@@ -49,9 +49,14 @@ def timed(fn, repeat):
 
 
 def max_err(t, q, t_ref, q_ref):
-    """max |q - q_ref| at the run's own output times (the dense reference is interpolated onto them)."""
-    ri = np.column_stack([np.interp(t, t_ref, q_ref[:, i]) for i in range(q.shape[1])])
-    return float(np.max(np.abs(q - ri)))
+    """max |q - q_ref| at the run's own output times.
+
+    The reference is DOP853's dense output on a 1e-5 s grid; a cubic spline through it
+    errs by about (1e-5)^4 |d4q/dt4| / 384, far below 1e-12 rad.
+    """
+    from scipy.interpolate import CubicSpline
+    cs = CubicSpline(t_ref, q_ref, axis=0)
+    return float(np.max(np.abs(q - cs(np.clip(t, t_ref[0], t_ref[-1])))))
 
 
 def rhs_cost_ns(sc):
@@ -163,14 +168,15 @@ def reference_solution(T):
     """DOP853, rtol = atol = 1e-12, piecewise; cached in benchmarks/.cache (it takes minutes)."""
     src = (HERE / "baselines.py").read_bytes()
     import hashlib
-    key = hashlib.sha1(src + repr(T).encode()).hexdigest()
+    key = hashlib.sha1(src + repr(T).encode() + b"dense-1e-5").hexdigest()
     if CACHE.exists():
         d = np.load(CACHE)
         if str(d["key"]) == key:
             return d["t"], d["q"], float(d["wall"])
     print("reference: DOP853, rtol = atol = 1e-12 (minutes; cached afterwards) ...", file=sys.stderr, flush=True)
     t0 = time.perf_counter()
-    t, x = baselines.run_solve_ivp(T=T, method="DOP853", rtol=1e-12, atol=1e-12)
+    t, x = baselines.run_solve_ivp(T=T, method="DOP853", rtol=1e-12, atol=1e-12,
+                                   t_eval=np.linspace(0.0, T, int(round(T / 1e-5)) + 1))
     wall = time.perf_counter() - t0
     CACHE.parent.mkdir(exist_ok=True)
     np.savez_compressed(CACHE, t=t, q=x[:, :2], wall=wall, key=key)
@@ -192,8 +198,6 @@ def main(argv=None):
     say = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
 
     t_ref, q_ref, ref_wall = reference_solution(T)
-    # the reference's own steps are about 1e-5 s apart: linear interpolation onto other times errs by
-    # about dt^2 / 8 |q''| < 1e-9 rad, below every error reported here
     t_ref, uniq = np.unique(t_ref, return_index=True)
     q_ref = q_ref[uniq]
 
@@ -271,6 +275,28 @@ def main(argv=None):
     lines.append(f"Floor, latency-bound: {floor_lat:.0f} ns (we are at {rhs_ns / floor_lat:.2f} times it); "
                  f"throughput-bound: {floor_tp:.0f} ns (we are at {rhs_ns / floor_tp:.2f} times it). The truth lies "
                  "between: the law's arithmetic is partly parallel, partly a chain.\n")
+    # targets of the speed issue, measured
+    a_auto = [r for r in rows if r[0].startswith("(a) flexjoint RK4, automatic")][0]
+    a_fixed = [r for r in rows if r[0].startswith("(a) flexjoint RK4, dt = 1e-4")][0]
+    c_row = [r for r in rows if r[0].startswith("(c)")][0]
+    best_a = min((r for r in (a_auto, a_fixed) if r[2] <= 1e-6), key=lambda r: r[1], default=a_fixed)
+    lines.append("## Targets\n")
+    lines.append("| target | measured | met |")
+    lines.append("|---|---|---|")
+    ra = base / best_a[1]
+    lines.append(f"| (a) >= 1000 x faster than (b), max error <= 1e-6 rad | {ra:.0f} x ({best_a[0][4:]}, "
+                 f"error {best_a[2]:.1e}) | {'yes' if ra >= 1000 and best_a[2] <= 1e-6 else 'no'} |")
+    rc = c_row[1] / best_a[1] if np.isfinite(c_row[1]) else float("nan")
+    lines.append(f"| (a) >= 3000 x faster than (c) | {rc:.0f} x | {'yes' if rc >= 3000 else 'no'} |")
+    lines.append(f"| one RK4 step within 1.5 x the arithmetic floor | {rhs_ns / floor_tp:.2f} x (throughput floor), "
+                 f"{rhs_ns / floor_lat:.2f} x (latency floor) | {'yes' if rhs_ns / floor_tp <= 1.5 else 'no'} |")
+    lines.append(f"| (d) >= 2000 runs/s on 2 cores at dt = 5e-4, linear in N | {batch[-1][2]:.0f} runs/s, "
+                 f"cost ratio {lin:.2f} | {'yes' if batch[-1][2] >= 2000 else 'no'} (linear: "
+                 f"{'yes' if abs(lin - 1) < 0.15 else 'no'}) |")
+    lines.append(f"| (e) cold < 10 s, warm < 3 s | {cold:.1f} s, {warm:.1f} s | "
+                 f"{'yes' if cold < 10 else 'no'} / {'yes' if warm < 3 else 'no'} |")
+    lines.append("")
+    lines.append((HERE / "performance_notes.md").read_text() if (HERE / "performance_notes.md").exists() else "")
     Path(args.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
