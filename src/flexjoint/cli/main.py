@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import argparse
 import json
+
+import numpy as np
 import sys
 import time
 from pathlib import Path
@@ -75,6 +77,11 @@ def build_parser() -> argparse.ArgumentParser:
     pt.add_argument("name", help="stiffness, uncertainty, filter, disturbance, reproduction (or 'list')")
     pt.add_argument("--out", default="results/studies", help="output folder")
     pt.add_argument("--dask", default=None, metavar="ADDRESS")
+
+    pc = sub.add_parser("check", help="the paper's stability conditions and the Floquet test for a scenario's gains")
+    pc.add_argument("scenario", help="a TOML file or a packaged scenario's name")
+    pc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    pc.add_argument("--no-floquet", action="store_true", help="only the paper's conditions")
 
     ps = sub.add_parser("simulate", help="one closed-loop run on the section-6 arm; writes signals and metrics")
     ps.add_argument("--controller", default="ra-oftc", help="ra-oftc or rac (default ra-oftc)")
@@ -233,6 +240,57 @@ def _cmd_plot(args) -> int:
     return 0
 
 
+def _load_with_overrides(name, sets):
+    import tomllib
+
+    from ..scenarios.schema import ScenarioError, build, packaged, packaged_data
+    p = Path(name)
+    if p.is_file():
+        try:
+            data = tomllib.loads(p.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise ScenarioError(f"scenario: {p.name} is not valid TOML ({str(exc).splitlines()[0]})") from None
+        return build(_overrides(data, sets), str(p), p.parent)
+    if name in packaged():
+        return build(_overrides(packaged_data(name), sets), f"packaged:{name}")
+    raise ScenarioError(f"scenario: no such file {name!r} (packaged: {', '.join(packaged())})")
+
+
+def _cmd_check(args) -> int:
+    from ..stability import ASSUMPTIONS, closed_loop_floquet, frozen_time_eigenvalues, paper_conditions
+    from ..stability.floquet import reference_period
+    sc = _load_with_overrides(args.scenario, args.set)
+    conds = paper_conditions(sc.plant, sc.controller, sc.x0[:sc.plant.n])
+    print(f"{sc.name} ({sc.controller.name}): the paper's sufficient conditions (section 5)")
+    print(f"  {'eq.':15s} {'joint':5s} {'value':>12s} {'bound':>12s} {'margin':>12s}  result  condition")
+    for c in conds:
+        print(f"  {c.eq:15s} {c.joint!s:5s} {c.value:12.5g} {c.bound:12.5g} {c.margin:12.5g}  "
+              f"{'pass' if c.passed else 'FAIL':6s}  {c.text}")
+    ok = all(c.passed for c in conds)
+    print("  not checked (assumed by the proof):")
+    for a in ASSUMPTIONS:
+        print(f"    - {a}")
+    if not args.no_floquet:
+        if reference_period(sc.reference) is not None:
+            fr = closed_loop_floquet(sc.plant, sc.controller, sc.reference)
+            if fr.diverged_at is not None:
+                print(f"Floquet test: UNSTABLE, the closed loop diverges at t = {fr.diverged_at:.4g} s before "
+                      "reaching a periodic steady state")
+            else:
+                print(f"Floquet test (period {fr.period:.4g} s, estimates frozen): largest multiplier modulus "
+                      f"{fr.max_modulus:.4g} -> {'stable' if fr.stable else 'UNSTABLE'} "
+                      f"(orbit residual {fr.orbit_residual:.2g})")
+            ok = ok and fr.stable
+        else:
+            ev = frozen_time_eigenvalues(sc.plant, sc.controller, sc.reference, sc.disturbance,
+                                         T=sc.model.simulation.T)
+            worst = max(float(np.max(e.real)) for _, e in ev)
+            print(f"frozen-time eigenvalues (a heuristic, the reference is not periodic): largest real part "
+                  f"{worst:.4g} rad/s over {len(ev)} instants")
+    print("result:", "all checks pass" if ok else "a check FAILED")
+    return 0 if ok else 1
+
+
 def _cmd_study(args) -> int:
     from ..studies.catalogue import run_study
     return run_study(args.name, Path(args.out), dask_address=args.dask)
@@ -256,6 +314,8 @@ def main(argv=None) -> int:
             return _cmd_plot(args)
         if args.command == "study":
             return _cmd_study(args)
+        if args.command == "check":
+            return _cmd_check(args)
     except DivergenceError as exc:
         print(f"flexjoint: error: {exc}", file=sys.stderr)
         return EXIT_DIVERGED

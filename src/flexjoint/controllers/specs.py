@@ -149,6 +149,16 @@ class RAOFTC(_LawSpec):
     kind = laws.RAOFTC
     full_state = 0
 
+    def __post_init__(self):
+        for a, b, label in ((self.A1, self.B1, "A1/B1"), (self.A2, self.B2, "A2/B2")):
+            try:
+                differ = not np.allclose(np.asarray(a, float), np.asarray(b, float))
+            except (TypeError, ValueError):
+                continue           # malformed values are reported by kernel() with the field's name
+            if differ:
+                warnings.warn(f"controller.gains.{label}: A != B, so the filter output is B/A times the "
+                              "derivative at low frequency, not the derivative (SPEC section 3)", stacklevel=3)
+
     def _specific(self, n, n_par):
         p = "controller.gains"
         for label, v in (("lambda_c", self.lambda_c), ("m1", self.m1), ("l1", self.l1)):
@@ -162,10 +172,6 @@ class RAOFTC(_LawSpec):
         A1, B1 = _vec(f"{p}.A1", self.A1, n), _vec(f"{p}.B1", self.B1, n)
         A2, B2 = _vec(f"{p}.A2", self.A2, n), _vec(f"{p}.B2", self.B2, n)
         init = _choice("controller.filter_init", self.filter_init, INIT_CODES)
-        for a, b, label in ((A1, B1, "A1/B1"), (A2, B2, "A2/B2")):
-            if not np.allclose(a, b):
-                warnings.warn(f"controller.gains.{label}: A != B, so the filter output is B/A times the "
-                              "derivative at low frequency, not the derivative (SPEC section 3)", stacklevel=4)
         return dict(
             lam_c=float(self.lambda_c), m1=float(self.m1), l1=float(self.l1),
             A1=A1, B1=B1, A2=A2, B2=B2, kp=kp, kv=kv, fast_gains=fast,

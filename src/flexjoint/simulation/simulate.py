@@ -21,7 +21,8 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     (simulation/stepsize.py); a dt beyond RK4's stability boundary is refused.
     x0: plant state (q, theta, q', theta'); default the rest state held against
     gravity at q(0) = 0 (SPEC section 1).  The controller state is reset from
-    the first measurement.  Raises :class:`DivergenceError` on blow-up.
+    the first measurement, unless x0 also holds it (plant then controller
+    state, as SimResult.x rows).  Raises :class:`DivergenceError` on blow-up.
     """
     from .stepsize import choose_dt
     n = plant.n
@@ -29,7 +30,8 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
         raise ValueError(f"simulation.T: must be a positive duration in s, got {T}")
     if dt is not None and not (np.isfinite(dt) and 0 < dt <= T):
         raise ValueError(f"simulation.dt: must be in (0, T = {T}] s, got {dt}")
-    choice = choose_dt(plant, controller, reference, disturbance, T=T, x0=x0, rtol=rtol)
+    choice = choose_dt(plant, controller, reference, disturbance, T=T,
+                       x0=None if x0 is None else np.asarray(x0, float)[:4 * n], rtol=rtol)
     if dt is None:
         dt = choice.dt
     elif dt > choice.dt_stable:
@@ -48,10 +50,15 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     rp = reference.kernel()
     n_par = int(lp[4])
     xp0 = plant.rest_state(np.zeros(n)) if x0 is None else np.asarray(x0, float)
-    if xp0.shape != (4 * n,) or not np.all(np.isfinite(xp0)):
+    nxc = 2 * n + n_par + 3
+    if xp0.shape == (4 * n + nxc,):
+        x0_full = xp0.copy()       # plant and controller state given together: no reset (Floquet analysis)
+    elif xp0.shape != (4 * n,) or not np.all(np.isfinite(xp0)):
         raise ValueError(f"simulation.x0: needs {4 * n} finite entries (q, theta, q', theta'), got {xp0.tolist()}")
-    xc0 = initial_controller_state(pp, lp, rp, xp0)
-    x0_full = np.concatenate([xp0, xc0])
+    else:
+        x0_full = np.concatenate([xp0, initial_controller_state(pp, lp, rp, xp0)])
+    if not np.all(np.isfinite(x0_full)):
+        raise ValueError("simulation.x0: must be finite")
 
     _, levels, dp = disturbance.kernel(T)
     bounds, steps = time_grid(T, dt, disturbance.edges(T))

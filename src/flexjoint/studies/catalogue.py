@@ -114,11 +114,16 @@ def findings(name: str, df) -> str:
 
 def run_study(name: str, out: Path, dask_address: str | None = None, progress: bool = True) -> int:
     if name == "list":
-        for k in STUDIES:
+        for k in [*STUDIES, "conservatism"]:
             print(k)
         return 0
+    if name == "conservatism":
+        from .conservatism import run_conservatism
+        out.mkdir(parents=True, exist_ok=True)
+        run_conservatism(out, progress=(lambda m: print(m, file=sys.stderr)) if progress else None)
+        return 0
     if name not in STUDIES:
-        raise ValueError(f"study: unknown study {name!r}; choose one of {', '.join(STUDIES)}")
+        raise ValueError(f"study: unknown study {name!r}; choose one of {', '.join([*STUDIES, 'conservatism'])}")
     out.mkdir(parents=True, exist_ok=True)
     spec = STUDIES[name]()
     pq = out / f"{name}.parquet"

@@ -1,0 +1,150 @@
+"""A numerical stability test that is not conservative: Floquet multipliers along the periodic steady state.
+
+The section-6 reference is periodic (0.2 s).  We run the closed loop to its
+steady state, freeze the adaptive estimates (P_hat, d_hat: infinite adaptation
+gains, so their derivatives vanish), and linearise the period map
+x(t0) -> x(t0 + period) of the remaining states (plant q, theta, q', theta' and
+the filter states y1, y2) by central differences.  Its eigenvalues are the
+Floquet multipliers; the periodic orbit is locally exponentially stable when
+all lie inside the unit circle.
+
+For a reference that is not periodic, :func:`frozen_time_eigenvalues` gives
+the eigenvalues of the Jacobian at instants along a run: a heuristic (a
+time-varying system can be unstable with all frozen eigenvalues stable).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+
+def monodromy(period_map, x_star, idx=None, eps: float = 1e-6) -> np.ndarray:
+    """Central-difference Jacobian of ``period_map`` at ``x_star`` on the coordinates ``idx``."""
+    x_star = np.asarray(x_star, float)
+    idx = np.arange(x_star.size) if idx is None else np.asarray(idx)
+    M = np.zeros((idx.size, idx.size))
+    for c, j in enumerate(idx):
+        h = eps * max(1.0, abs(x_star[j]))
+        xp = x_star.copy()
+        xp[j] += h
+        xm = x_star.copy()
+        xm[j] -= h
+        M[:, c] = (np.asarray(period_map(xp))[idx] - np.asarray(period_map(xm))[idx]) / (2 * h)
+    return M
+
+
+def floquet_multipliers(period_map, x_star, idx=None, eps: float = 1e-6) -> np.ndarray:
+    """Eigenvalues of the monodromy matrix, largest modulus first."""
+    mu = np.linalg.eigvals(monodromy(period_map, x_star, idx, eps))
+    return mu[np.argsort(-np.abs(mu))]
+
+
+@dataclass(frozen=True)
+class FloquetResult:
+    multipliers: np.ndarray
+    period: float
+    x_star: np.ndarray
+    orbit_residual: float     # |x(t0 + period) - x(t0)| on the analysed states: how periodic the orbit was
+    diverged_at: float | None = None   # the loop diverged while settling (then no multipliers)
+
+    @property
+    def max_modulus(self) -> float:
+        if self.diverged_at is not None:
+            return float("inf")
+        return float(np.max(np.abs(self.multipliers)))
+
+    @property
+    def stable(self) -> bool:
+        return self.max_modulus < 1.0
+
+
+def reference_period(reference) -> float | None:
+    """The common period of a sum-of-sines reference (None if it is not periodic with one frequency)."""
+    from ..simulation.reference import SumOfSines
+    if not isinstance(reference, SumOfSines):
+        return None
+    w = np.atleast_2d(np.asarray(reference.omega, float))
+    amp = np.atleast_2d(np.asarray(reference.amplitude, float))
+    w = w[amp != 0]
+    if w.size == 0 or np.any(w <= 0):
+        return None
+    w0 = w.min()
+    ratios = w / w0
+    if not np.allclose(ratios, np.round(ratios), rtol=0, atol=1e-9):
+        return None
+    return float(2 * np.pi / w0)
+
+
+def closed_loop_floquet(plant, controller, reference, *, settle: float = 3.0, dt: float = 1e-4,
+                        eps: float = 1e-6, x_star=None) -> FloquetResult:
+    """Floquet multipliers of the closed loop along the steady periodic response (no disturbance).
+
+    ``x_star``: linearise about this full state (plant + controller) instead of
+    settling first, e.g. the steady state of other gains, to examine a loop
+    that would not settle.
+    """
+    from ..simulation.disturbance import Disturbance
+    from ..simulation.simulate import simulate
+    period = reference_period(reference)
+    if period is None:
+        raise ValueError("floquet: the reference is not periodic; use frozen_time_eigenvalues (a heuristic)")
+    n = plant.n
+    T_settle = max(1, round(settle / period)) * period
+    quiet = Disturbance(n=n)
+    from ..simulation.result import DivergenceError
+    if x_star is None:
+        try:
+            r = simulate(plant, controller, reference, quiet, T=T_settle, dt=dt, record_every=10 ** 9)
+        except DivergenceError as exc:
+            return FloquetResult(np.array([]), period, np.array([]), float("nan"), diverged_at=exc.t)
+        x_star = r.x[-1].copy()
+    x_star = np.asarray(x_star, float)
+    frozen = replace(controller, Gamma=1e300, Gamma_d=1e300)
+    idx = np.arange(6 * n)            # q, theta, q', theta', y1, y2
+
+    def period_map(x):
+        try:
+            return simulate(plant, frozen, reference, quiet, T=period, dt=dt, x0=x, record_every=10 ** 9).x[-1]
+        except DivergenceError:
+            return np.full(x.size, np.inf)
+
+    residual = float(np.max(np.abs(period_map(x_star)[idx] - x_star[idx])))
+    if not np.isfinite(residual):
+        return FloquetResult(np.array([]), period, x_star, residual, diverged_at=period)
+    mu = floquet_multipliers(period_map, x_star, idx, eps)
+    return FloquetResult(mu, period, x_star, residual)
+
+
+def frozen_time_eigenvalues(plant, controller, reference, disturbance=None, *, T: float = 3.0, dt=None,
+                            times=None) -> list[tuple[float, np.ndarray]]:
+    """Eigenvalues of the closed-loop Jacobian at instants of a run (a heuristic, not a proof)."""
+    from .._layout import work_layout
+    from ..controllers.laws import N_SIGNALS
+    from ..simulation.engine import closed_loop_rhs
+    from ..simulation.simulate import simulate
+    r = simulate(plant, controller, reference, disturbance, T=T, dt=dt)
+    times = np.linspace(0.0, T, 7) if times is None else np.asarray(times, float)
+    pp, lp, rp = plant.kernel(), controller.kernel(plant), reference.kernel()
+    from ..simulation.disturbance import Disturbance
+    _, levels, dp = (disturbance or Disturbance(n=plant.n)).kernel(T)
+    wl = work_layout(plant.n, int(lp[4]))
+    w = np.zeros(wl.size)
+    sig = np.zeros(N_SIGNALS * plant.n)
+    out = []
+    for t in times:
+        k = int(np.argmin(np.abs(r.t - t)))
+        x = r.x[k].copy()
+        nx = x.size
+        J = np.zeros((nx, nx))
+        fp, fm = np.zeros(nx), np.zeros(nx)
+        for j in range(nx):
+            h = 1e-6 * max(1.0, abs(x[j]))
+            xp, xm = x.copy(), x.copy()
+            xp[j] += h
+            xm[j] -= h
+            closed_loop_rhs(r.t[k], xp, 0, pp, lp, rp, levels, dp, fp, 0, sig, 0, w, wl)
+            closed_loop_rhs(r.t[k], xm, 0, pp, lp, rp, levels, dp, fm, 0, sig, 0, w, wl)
+            J[:, j] = (fp - fm) / (2 * h)
+        out.append((float(r.t[k]), np.linalg.eigvals(J)))
+    return out
