@@ -83,6 +83,17 @@ def build_parser() -> argparse.ArgumentParser:
     pc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     pc.add_argument("--no-floquet", action="store_true", help="only the paper's conditions")
 
+    pu = sub.add_parser("tune", help="search the gains (differential evolution) subject to the Floquet test")
+    pu.add_argument("scenario", help="a TOML file or a packaged scenario's name")
+    pu.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    pu.add_argument("--out", required=True, help="output folder: tuned.toml, before_after.md, history.json")
+    pu.add_argument("--budget", type=_positive(int), default=10, help="generations (default 10)")
+    pu.add_argument("--popsize", type=_positive(int), default=4, help="population per parameter (default 4)")
+    pu.add_argument("--seed", type=int, default=0)
+    pu.add_argument("--weight", type=float, default=0.1, help="weight of RMS(u)/1000 Nm in the cost")
+    pu.add_argument("--margin", type=float, default=0.1, help="Floquet: largest modulus below 1 - margin")
+    pu.add_argument("--quiet", action="store_true")
+
     ps = sub.add_parser("simulate", help="one closed-loop run on the section-6 arm; writes signals and metrics")
     ps.add_argument("--controller", default="ra-oftc", help="ra-oftc or rac (default ra-oftc)")
     ps.add_argument("--reading", default="implementable", help="RA-OFTC reading: implementable or paper")
@@ -291,6 +302,53 @@ def _cmd_check(args) -> int:
     return 0 if ok else 1
 
 
+def _cmd_tune(args) -> int:
+    import tempfile
+    import shutil
+
+    from ..metrics.table1 import table1_metrics
+    from ..simulation import simulate
+    from ..stability.tuning import dump_toml, tune
+    sc = _load_with_overrides(args.scenario, args.set)
+    if not 0 <= args.margin < 1:
+        raise ValueError(f"--margin: must be in [0, 1), got {args.margin}")
+    res = tune(sc.as_dict(), weight=args.weight, margin=args.margin, budget=args.budget, popsize=args.popsize,
+               seed=args.seed, progress=not args.quiet)
+    from ..scenarios.schema import build
+    tuned = build(res.data, "tuned")
+    rows = []
+    for label, s_ in (("before", sc), ("after", tuned)):
+        m = s_.model.simulation
+        r = simulate(s_.plant, s_.controller, s_.reference, s_.disturbance, T=m.T, x0=s_.x0)
+        rows.append((label, table1_metrics(r, s_.reference.peak_amplitude(), s_.metric_settings())))
+    keys = list(rows[0][1])
+    md = ["| criterion | before | after |", "|---|---|---|"]
+    for k in keys:
+        md.append(f"| {k} | {rows[0][1][k]} | {rows[1][1][k]} |")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".flexjoint-", dir=out.parent))
+    try:
+        (tmp / "tuned.toml").write_text(f"# tuned by flexjoint tune (seed {args.seed}, budget {args.budget}, "
+                                        f"weight {args.weight}, margin {args.margin}); cost {res.cost:.6g}, "
+                                        f"Floquet {res.floquet:.4g}\n" + dump_toml(res.data) + "\n")
+        (tmp / "before_after.md").write_text("\n".join(md) + "\n")
+        (tmp / "history.json").write_text(json.dumps({"gains": res.gains, "cost": res.cost, "floquet": res.floquet,
+                                                      "evaluations": res.evaluations, "history": res.history},
+                                                     indent=2))
+        out.mkdir(parents=True, exist_ok=True)
+        for f in tmp.iterdir():
+            shutil.move(str(f), out / f.name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    print(f"tuned {sc.controller.name}: cost {res.cost:.6g} (Floquet {res.floquet:.3g}) after {res.evaluations} "
+          "evaluations")
+    for k, v in res.gains.items():
+        print(f"  {k} = {v:.5g}")
+    print("\n".join(md))
+    return 0
+
+
 def _cmd_study(args) -> int:
     from ..studies.catalogue import run_study
     return run_study(args.name, Path(args.out), dask_address=args.dask)
@@ -316,6 +374,8 @@ def main(argv=None) -> int:
             return _cmd_study(args)
         if args.command == "check":
             return _cmd_check(args)
+        if args.command == "tune":
+            return _cmd_tune(args)
     except DivergenceError as exc:
         print(f"flexjoint: error: {exc}", file=sys.stderr)
         return EXIT_DIVERGED

@@ -1,0 +1,31 @@
+"""Gain tuning: reproducible with a seed, never returns gains that fail the Floquet test."""
+import tomllib
+
+import numpy as np
+
+from flexjoint.scenarios.schema import build, packaged_data
+from flexjoint.stability import closed_loop_floquet
+from flexjoint.scenarios.schema import set_path
+from flexjoint.stability.tuning import dump_toml, scenario_cost, tune
+
+
+def test_dump_toml_round_trips_the_paper_scenario():
+    d = packaged_data("paper")
+    assert tomllib.loads(dump_toml(d)) == d
+
+
+def test_tuning_is_reproducible_and_returns_floquet_stable_gains():
+    d = packaged_data("paper")
+    a = tune(d, budget=1, popsize=1, seed=11, progress=False, T=1.2, margin=0.1)
+    b = tune(d, budget=1, popsize=1, seed=11, progress=False, T=1.2, margin=0.1)
+    assert a.gains == b.gains and a.cost == b.cost
+    sc = build(a.data)
+    fr = closed_loop_floquet(sc.plant, sc.controller, sc.reference)
+    assert fr.max_modulus < 0.9
+    assert np.isclose(fr.max_modulus, a.floquet)
+    # the section-6 gains are in the initial population (and pass the test), so tuning cannot do worse
+    d2 = set_path(d, "simulation.T", 1.2)
+    d2["simulation"].pop("dt")
+    base = build(d2)
+    assert a.cost <= scenario_cost(base) + 1e-12
+    assert a.evaluations >= 7
