@@ -26,6 +26,5 @@ def test_tuning_is_reproducible_and_returns_floquet_stable_gains():
     # the section-6 gains are in the initial population (and pass the test), so tuning cannot do worse
     d2 = set_path(d, "simulation.T", 1.2)
     d2["simulation"].pop("dt")
-    base = build(d2)
-    assert a.cost <= scenario_cost(base) + 1e-12
+    assert a.cost <= scenario_cost(d2) + 1e-12
     assert a.evaluations >= 7

@@ -82,6 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
     pc.add_argument("scenario", help="a TOML file or a packaged scenario's name")
     pc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     pc.add_argument("--no-floquet", action="store_true", help="only the paper's conditions")
+    pc.add_argument("--controller", choices=["ra-oftc", "rac"], default=None,
+                    help="switch the scenario's controller (keeping its shared gains)")
 
     pu = sub.add_parser("tune", help="search the gains (differential evolution) subject to the Floquet test")
     pu.add_argument("scenario", help="a TOML file or a packaged scenario's name")
@@ -90,8 +92,10 @@ def build_parser() -> argparse.ArgumentParser:
     pu.add_argument("--budget", type=_positive(int), default=10, help="generations (default 10)")
     pu.add_argument("--popsize", type=_positive(int), default=4, help="population per parameter (default 4)")
     pu.add_argument("--seed", type=int, default=0)
-    pu.add_argument("--weight", type=float, default=0.1, help="weight of RMS(u)/1000 Nm in the cost")
+    pu.add_argument("--weight", type=float, default=0.1, help="weight of max|u|/1000 Nm in the cost")
     pu.add_argument("--margin", type=float, default=0.1, help="Floquet: largest modulus below 1 - margin")
+    pu.add_argument("--controller", choices=["ra-oftc", "rac"], default=None,
+                    help="switch the scenario's controller (keeping its shared gains)")
     pu.add_argument("--quiet", action="store_true")
 
     ps = sub.add_parser("simulate", help="one closed-loop run on the section-6 arm; writes signals and metrics")
@@ -176,25 +180,11 @@ def _cmd_scenarios(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    import tomllib
-
     from ..metrics.table1 import table1_metrics
     from ..report.run import write_run_outputs
-    from ..scenarios.schema import ScenarioError, build, packaged, packaged_data
     from ..simulation import simulate
 
-    p = Path(args.scenario)
-    if p.is_file():
-        try:
-            data = tomllib.loads(p.read_text())
-        except tomllib.TOMLDecodeError as exc:
-            raise ScenarioError(f"scenario: {p.name} is not valid TOML ({str(exc).splitlines()[0]})") from None
-        source, base = str(p), p.parent
-    elif args.scenario in packaged():
-        data, source, base = packaged_data(args.scenario), f"packaged:{args.scenario}", None
-    else:
-        raise ScenarioError(f"scenario: no such file {args.scenario!r} (packaged: {', '.join(packaged())})")
-    sc = build(_overrides(data, args.set), source, base)
+    sc = _load_with_overrides(args.scenario, args.set)
     s = sc.model.simulation
     print(f"flexjoint run: {sc.name} ({sc.controller.name}), T = {s.T:g} s ...", file=sys.stderr, flush=True)
     r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, T=s.T, dt=s.dt, x0=sc.x0,
@@ -251,26 +241,31 @@ def _cmd_plot(args) -> int:
     return 0
 
 
-def _load_with_overrides(name, sets):
+def _load_with_overrides(name, sets, controller=None):
     import tomllib
 
     from ..scenarios.schema import ScenarioError, build, packaged, packaged_data
+    from ..studies.sweep import _for_controller
     p = Path(name)
     if p.is_file():
         try:
             data = tomllib.loads(p.read_text())
         except tomllib.TOMLDecodeError as exc:
             raise ScenarioError(f"scenario: {p.name} is not valid TOML ({str(exc).splitlines()[0]})") from None
-        return build(_overrides(data, sets), str(p), p.parent)
-    if name in packaged():
-        return build(_overrides(packaged_data(name), sets), f"packaged:{name}")
-    raise ScenarioError(f"scenario: no such file {name!r} (packaged: {', '.join(packaged())})")
+        source, base = str(p), p.parent
+    elif name in packaged():
+        data, source, base = packaged_data(name), f"packaged:{name}", None
+    else:
+        raise ScenarioError(f"scenario: no such file {name!r} (packaged: {', '.join(packaged())})")
+    if controller:
+        data = _for_controller(data, controller)
+    return build(_overrides(data, sets), source, base)
 
 
 def _cmd_check(args) -> int:
     from ..stability import ASSUMPTIONS, closed_loop_floquet, frozen_time_eigenvalues, paper_conditions
     from ..stability.floquet import reference_period
-    sc = _load_with_overrides(args.scenario, args.set)
+    sc = _load_with_overrides(args.scenario, args.set, args.controller)
     conds = paper_conditions(sc.plant, sc.controller, sc.x0[:sc.plant.n])
     print(f"{sc.name} ({sc.controller.name}): the paper's sufficient conditions (section 5)")
     print(f"  {'eq.':15s} {'joint':5s} {'value':>12s} {'bound':>12s} {'margin':>12s}  result  condition")
@@ -309,7 +304,7 @@ def _cmd_tune(args) -> int:
     from ..metrics.table1 import table1_metrics
     from ..simulation import simulate
     from ..stability.tuning import dump_toml, tune
-    sc = _load_with_overrides(args.scenario, args.set)
+    sc = _load_with_overrides(args.scenario, args.set, args.controller)
     if not 0 <= args.margin < 1:
         raise ValueError(f"--margin: must be in [0, 1), got {args.margin}")
     res = tune(sc.as_dict(), weight=args.weight, margin=args.margin, budget=args.budget, popsize=args.popsize,
@@ -358,24 +353,10 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     from ..simulation.result import DivergenceError
     try:
-        if args.command == "paper":
-            return _cmd_paper(args)
-        if args.command == "simulate":
-            return _cmd_simulate(args)
-        if args.command == "scenarios":
-            return _cmd_scenarios(args)
-        if args.command == "run":
-            return _cmd_run(args)
-        if args.command == "sweep":
-            return _cmd_sweep(args)
-        if args.command == "plot":
-            return _cmd_plot(args)
-        if args.command == "study":
-            return _cmd_study(args)
-        if args.command == "check":
-            return _cmd_check(args)
-        if args.command == "tune":
-            return _cmd_tune(args)
+        commands = {"paper": _cmd_paper, "simulate": _cmd_simulate, "scenarios": _cmd_scenarios, "run": _cmd_run,
+                    "sweep": _cmd_sweep, "plot": _cmd_plot, "study": _cmd_study, "check": _cmd_check,
+                    "tune": _cmd_tune}
+        return commands[args.command](args)
     except DivergenceError as exc:
         print(f"flexjoint: error: {exc}", file=sys.stderr)
         return EXIT_DIVERGED

@@ -168,19 +168,7 @@ def table1_row(t, E, U, amp, band_frac, t_on, t_off, sample, vals, codes):
 @njit
 def _rms_tab(t, e, sample):
     """sqrt(sum_k e(t_k)^2 / T) with e linearly interpolated at 1-ms (``sample``) instants."""
-    t0 = t[0]
-    tN = t[t.shape[0] - 1]
-    nk = int(math.floor((tN - t0) / sample + 0.5)) + 1
-    acc = 0.0
-    j = 0
-    for k in range(nk):
-        tk = min(t0 + k * sample, tN)
-        while j < t.shape[0] - 2 and t[j + 1] < tk:
-            j += 1
-        w = min(max((tk - t[j]) / (t[j + 1] - t[j]), 0.0), 1.0)
-        v = (1.0 - w) * e[j] + w * e[j + 1]
-        acc += v * v
-    return math.sqrt(acc / (tN - t0))
+    return _rms_tab_all(t, e.copy().reshape((e.shape[0], 1)), sample)
 
 
 @njit

@@ -143,6 +143,12 @@ def initial_controller_state(pp, lp, rp, x_plant0, t0: float = 0.0) -> np.ndarra
     return xc
 
 
+def allocate_outputs(R: int, nx: int, n: int):
+    """The arrays rk4_run records into: T, X (plant + controller state), U, signals, tau_d, q_d."""
+    return (np.zeros(R), np.zeros((R, nx)), np.zeros((R, n)), np.zeros((R, N_SIGNALS * n)), np.zeros((R, n)),
+            np.zeros((R, n)))
+
+
 def n_records(total_steps: int, every: int) -> int:
     """Rows recorded: steps k = 0, m, 2m, ... below N, then the final time."""
     return (total_steps - 1) // every + 2

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..controllers.laws import N_SIGNALS, SIGNALS
+from ..controllers.laws import SIGNALS
 from .disturbance import Disturbance
-from .engine import STATUS_OK, initial_controller_state, n_records, rk4_run, time_grid
+from .engine import STATUS_OK, allocate_outputs, initial_controller_state, n_records, rk4_run, time_grid
 from .result import DivergenceError, SimResult, state_names
 
 #: Any state beyond this magnitude counts as a blow-up (rad, rad/s, Nm estimates).
@@ -65,12 +65,7 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     N = int(steps.sum())
     R = n_records(N, int(record_every))
     nx = x0_full.size
-    T_out = np.zeros(R)
-    X_out = np.zeros((R, nx))
-    U_out = np.zeros((R, n))
-    S_out = np.zeros((R, N_SIGNALS * n))
-    TAU_out = np.zeros((R, n))
-    QD_out = np.zeros((R, n))
+    T_out, X_out, U_out, S_out, TAU_out, QD_out = allocate_outputs(R, nx, n)
     status, k, idx, r = rk4_run(pp, lp, rp, bounds, steps, levels, dp, x0_full, int(record_every),
                                 float(blowup), T_out, X_out, U_out, S_out, TAU_out, QD_out)
     info = dict(settings or {})

@@ -102,6 +102,9 @@ def closed_loop_floquet(plant, controller, reference, *, settle: float = 3.0, dt
     x_star = np.asarray(x_star, float)
     frozen = replace(controller, Gamma=1e300, Gamma_d=1e300)
     idx = np.arange(6 * n)            # q, theta, q', theta', y1, y2
+    if getattr(controller, "full_state", 0):          # RAC: no link filter; y2 only as the h0 filter
+        idx = np.arange(4 * n) if getattr(controller, "h0dot", "zero") != "filter" else \
+            np.r_[np.arange(4 * n), np.arange(5 * n, 6 * n)]
 
     def period_map(x):
         try:

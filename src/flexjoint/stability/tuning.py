@@ -1,8 +1,10 @@
 """`flexjoint tune`: search the gains for the lowest cost, subject to the Floquet test with a margin.
 
-cost = RMS(e) (eq. 71) + weight * RMS(u) / 1000 Nm (the torque term; ``weight`` is an option).
+cost = RMS(e) (eq. 71) + weight * max |u| / 1000 Nm (the torque term; ``weight`` is an option;
+the peak torque is the row of Table I that the paper's filter claim is about).
 Search: scipy's differential evolution over the logarithms of the gains, seeded, with a
-budget of generations; every generation runs as one batch (flexjoint.simulation.batch).
+budget of generations; every generation is evaluated as one batch (flexjoint.simulation.batch,
+members grouped by their automatic step, as sweeps do).
 Constraint: the Floquet test (stability/floquet.py) must give a largest multiplier modulus
 below 1 - margin.  It is evaluated lazily, on every candidate that would become the best
 so far, so the gains returned always pass it; a candidate that fails is penalised.
@@ -16,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..scenarios.schema import ScenarioError, build, set_path
+from ..scenarios.schema import build, set_path
 
 FILTER = "controller.gains.A1|controller.gains.B1|controller.gains.A2|controller.gains.B2"
 #: searched gains and their bounds (the section-6 values lie inside)
@@ -46,17 +48,18 @@ def _apply(data, x, keys):
     return d
 
 
-def _rms_u(t, u):
-    return float(np.sqrt(np.trapezoid(np.sum(u ** 2, axis=1), t) / (t[-1] - t[0])))
+def cost_from_row(row, weight: float) -> float:
+    """The cost of one batch/sweep row (PENALTY for a diverged or refused run)."""
+    if row.get("error") or row.get("diverged") or not np.isfinite(row.get("rms[all]", np.nan)):
+        return PENALTY
+    peak = max(float(v) for k, v in row.items() if k.startswith("max_torque["))
+    return float(row["rms[all]"]) + weight * peak / 1000.0
 
 
-def scenario_cost(sc, weight: float = 0.1) -> float:
-    """RMS(e) (71) + weight * RMS(u) / 1000 Nm for one scenario (raises DivergenceError)."""
-    from ..simulation import simulate
-    s = sc.model.simulation
-    r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, T=s.T, x0=sc.x0, record_every=4)
-    cost = float(np.sqrt(np.trapezoid(np.sum(r.e ** 2, axis=1), r.t) / (r.t[-1] - r.t[0])))
-    return cost + weight * _rms_u(r.t, r.u) / 1000.0
+def scenario_cost(data: dict, weight: float = 0.1) -> float:
+    """The cost of one scenario dict, through the same batch path as the search."""
+    from ..studies.sweep import _run_chunk
+    return cost_from_row(_run_chunk([{"run_id": "x", "params": {}, "data": data}], None)[0], weight)
 
 
 def tune(data: dict, *, weight: float = 0.1, margin: float = 0.1, budget: int = 10, popsize: int = 4,
@@ -65,7 +68,6 @@ def tune(data: dict, *, weight: float = 0.1, margin: float = 0.1, budget: int = 
     from scipy.optimize import differential_evolution
     from tqdm import tqdm
 
-    from ..simulation import DivergenceError
     from .floquet import closed_loop_floquet
 
     base = copy.deepcopy(data)
@@ -80,22 +82,26 @@ def tune(data: dict, *, weight: float = 0.1, margin: float = 0.1, budget: int = 
     history = []
     count = [0]
 
-    def evaluate(logx):
-        count[0] += 1
-        x = 10.0 ** np.asarray(logx)
-        try:
-            sc = build(_apply(base, x, keys))
-            cost = scenario_cost(sc, weight)
-        except (ScenarioError, DivergenceError, ValueError):
-            return PENALTY
-        if cost < best["cost"]:
+    def evaluate(logX):
+        """One generation: logX has shape (n_gains, S); returns S costs."""
+        from ..studies.sweep import _run_chunk
+        X = 10.0 ** np.atleast_2d(np.asarray(logX)).reshape(len(keys), -1)
+        points = [{"run_id": str(m), "params": {}, "data": _apply(base, X[:, m], keys)} for m in range(X.shape[1])]
+        rows = {r["run_id"]: r for r in _run_chunk(points, None)}
+        costs = np.array([cost_from_row(rows[str(m)], weight) for m in range(X.shape[1])])
+        count[0] += X.shape[1]
+        for m in np.argsort(costs):
+            if not costs[m] < best["cost"] or costs[m] >= PENALTY:
+                break
+            sc = build(points[m]["data"])
             fr = closed_loop_floquet(sc.plant, sc.controller, sc.reference)
-            if not fr.max_modulus < 1.0 - margin:
-                return PENALTY / 2 + cost
-            best.update(cost=cost, x=x.copy(), floquet=fr.max_modulus)
-            history.append({"evaluation": count[0], "cost": cost, "floquet": fr.max_modulus,
-                            **{k: float(v) for k, v in zip(keys, x)}})
-        return cost
+            if fr.max_modulus < 1.0 - margin:
+                best.update(cost=float(costs[m]), x=X[:, m].copy(), floquet=fr.max_modulus)
+                history.append({"evaluation": count[0], "cost": float(costs[m]), "floquet": fr.max_modulus,
+                                **{k: float(v) for k, v in zip(keys, X[:, m])}})
+                break
+            costs[m] = PENALTY / 2 + costs[m]         # fails the Floquet test: penalised
+        return costs
 
     bar = tqdm(total=budget, desc=f"tune {kind}", unit="gen", disable=not progress, file=sys.stderr)
 
@@ -112,10 +118,11 @@ def tune(data: dict, *, weight: float = 0.1, margin: float = 0.1, budget: int = 
         lo, hi = space[k]
         x0.append(np.log10(np.clip(float(v), lo, hi)))
     differential_evolution(evaluate, bounds, seed=seed, maxiter=budget, popsize=popsize, polish=False,
-                           init="latinhypercube", x0=np.array(x0), callback=callback, tol=0, updating="deferred")
+                           init="latinhypercube", x0=np.array(x0), callback=callback, tol=0, updating="deferred",
+                           vectorized=True)
     bar.close()
     if best["x"] is None:
-        raise RuntimeError("tune: no candidate passed the Floquet test; widen the budget or the bounds")
+        raise ValueError("tune: no candidate passed the Floquet test; raise --budget or lower --margin")
     gains = {k: float(v) for k, v in zip(keys, best["x"])}
     return TuneResult(gains, best["cost"], best["floquet"], _apply(base, best["x"], keys), count[0], history)
 
