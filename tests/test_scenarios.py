@@ -41,7 +41,7 @@ def test_paper_toml_is_the_section6_setup():
     ("initial.q", [0, 0, 0], "initial.q: needs 1 or 2 entries, got [0, 0, 0]"),
     ("simulation.dt", -1.0, "simulation.dt: must be in (0, T = 3] s, got -1"),
     ("simulation.record_every", 0, "simulation.record_every: must be >= 1"),
-    ("plant.mass", 3.0, "plant.mass: unknown key; allowed here: J, P, g, robot, stiffness"),
+    ("plant.mass", 3.0, "plant.mass: unknown key; allowed here: J, P, changes, g, robot, stiffness"),
     ("controller.h0dot", "filter", "controller.h0dot: only for kind = 'rac'"),
 ])
 def test_validation_is_one_line_naming_the_key(path, value, message):
@@ -141,3 +141,23 @@ def test_cli_run_bad_input_writes_nothing(tmp_path, args, needle):
     assert needle in lines[-1] and lines[-1].startswith("flexjoint: error:")
     assert len([ln for ln in lines if "error" in ln]) == 1
     assert not (tmp_path / "O").exists()
+
+
+def test_payload_change_mid_run_switches_the_true_plant_only():
+    from flexjoint import simulate
+    d = set_path(packaged_data("paper"), "plant.changes", [{"t": 1.5, "payload": 0.5}])
+    d = set_path(d, "simulation.T", 2.0)
+    sc = build(d)
+    (t, p2), = sc.plant_changes
+    assert t == 1.5
+    np.testing.assert_allclose(p2.rigid.P, np.asarray(sc.plant.rigid.P) + 0.5)
+    kw = dict(T=2.0, dt=1e-4, x0=sc.x0)
+    with_change = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, plant_changes=sc.plant_changes, **kw)
+    without = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **kw)
+    before = with_change.t < 1.5
+    np.testing.assert_array_equal(with_change.x[before], without.x[before])   # identical up to the change
+    assert 1.5 in with_change.t                                                 # stepped onto exactly
+    after = with_change.t > 1.6
+    assert np.max(np.abs(with_change.e[after] - without.e[after])) > 1e-4      # the heavier arm tracks worse
+    with pytest.raises(ScenarioError, match=r"plant.changes\[0\]: give exactly one of P or payload"):
+        build(set_path(d, "plant.changes", [{"t": 1.0}]))

@@ -33,12 +33,28 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
+class PlantChangeModel(_Strict):
+    """From time t on, the true plant has parameters P, or carries a point payload (kg) at the tip of link 2.
+
+    For the two-link parameterisation (p1 = m1 lc1^2 + m2 l1^2 + I1, p2 = m2 lc2^2 + I2,
+    p3 = m2 l1 lc2, p4 = m1 lc1 + m2 l1, p5 = m2 lc2), a point mass m at distance l2
+    from joint 2 adds m (l1^2, l2^2, l1 l2, l1, l2).  The section-6 P has p3 = p5, so
+    l1 = 1 m; l2 = 1 m is our assumption (the paper gives no lengths).
+    """
+
+    t: float
+    P: list[float] | None = None
+    payload: float | None = None
+    link_lengths: list[float] = Field(default_factory=lambda: [1.0, 1.0])
+
+
 class PlantModel(_Strict):
     robot: Literal["two-link"] = "two-link"
     P: list[float] = Field(default_factory=lambda: [2.90, 0.76, 0.87, 3.04, 0.87])
     g: float = 9.81
     J: Vec = Field(default_factory=lambda: [0.1, 0.1])
     stiffness: Vec = 1.0e4
+    changes: list[PlantChangeModel] = Field(default_factory=list)
 
 
 class InitialModel(_Strict):
@@ -241,6 +257,7 @@ class Scenario:
     reference: object
     disturbance: object
     x0: np.ndarray
+    plant_changes: list = None
 
     @property
     def name(self) -> str:
@@ -284,6 +301,19 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
         rigid = two_link(P=pm.P, g=pm.g, J=tuple(_vec("plant.J", pm.J, 2)))
         n = rigid.n
         plant = FlexibleJointPlant(rigid, K=tuple(np.atleast_1d(np.asarray(pm.stiffness, float))))
+        changes = []
+        for i, ch in enumerate(pm.changes):
+            lab = f"plant.changes[{i}]"
+            if (ch.P is None) == (ch.payload is None):
+                raise ScenarioError(f"{lab}: give exactly one of P or payload")
+            if ch.P is not None:
+                Pn = ch.P
+            else:
+                if ch.payload < 0:
+                    raise ScenarioError(f"{lab}.payload: must be >= 0 kg, got {ch.payload:g}")
+                l1, l2 = _vec(f"{lab}.link_lengths", ch.link_lengths, 2)
+                Pn = list(np.asarray(rigid.P) + ch.payload * np.array([l1 * l1, l2 * l2, l1 * l2, l1, l2]))
+            changes.append((ch.t, FlexibleJointPlant(two_link(P=Pn, g=pm.g, J=rigid.J), K=plant.K)))
 
         # reference
         r = m.reference
@@ -396,7 +426,7 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
         raise
     except (ValueError, FileNotFoundError) as exc:
         raise ScenarioError(str(exc).splitlines()[0]) from None
-    return Scenario(m, source, plant, spec, ref, dist, x0)
+    return Scenario(m, source, plant, spec, ref, dist, x0, changes)
 
 
 def load(path) -> Scenario:

@@ -42,6 +42,7 @@ class BatchRun:
     disturbance: Disturbance | None = None
     x0: np.ndarray | None = None
     params: dict = field(default_factory=dict)
+    plant_changes: tuple = ()       # (t, plant) pairs, as simulate()
 
 
 @dataclass
@@ -62,7 +63,7 @@ def batch_kernel(PP, LP, RP, bounds, steps, LEVELS, DP, X0, blowup, AMP, ms, dec
         total += steps[s_]
     R = (total - 1) + 2
     nx = X0.shape[1]
-    n = int(PP[0, 1])
+    n = int(PP[0, 0, 1])
     for b in prange(N):
         T_out = np.zeros(R)
         X_out = np.zeros((R, nx))
@@ -127,13 +128,19 @@ def run_batch(runs, *, T: float = 3.0, dt: float = 5e-4, metrics: MetricSettings
         if d.edges(T) != edges:
             raise ValueError("batch: every run needs the same disturbance switching times "
                              f"(got {edges} and {d.edges(T)}); split the batch by disturbance timing")
-    bounds, steps = time_grid(T, dt, edges)
+    bounds, steps = time_grid(T, dt, edges + [float(t) for t, _ in runs[0].plant_changes])
+    from .simulate import plant_segments
+    bounds_, _ = time_grid(T, dt, edges + [float(t) for t, _ in runs[0].plant_changes])
+    for r in runs:
+        if [float(t) for t, _ in r.plant_changes] != [float(t) for t, _ in runs[0].plant_changes]:
+            raise ValueError("batch: every run needs the same plant-change times; split the batch")
+    PP3 = np.ascontiguousarray(np.stack([plant_segments(r.plant, r.plant_changes, bounds_) for r in runs]))
     PP = _stack([r.plant.kernel() for r in runs], "robot")
     LP = _stack([r.controller.kernel(r.plant) for r in runs], "controller")
     RP = _stack([r.reference.kernel() for r in runs], "reference")
-    kern = [d.kernel(T) for d in dists]
-    LEVELS = np.ascontiguousarray(np.stack([k[1] for k in kern]))
-    DP = _stack([k[2] for k in kern], "disturbance")
+    LEVELS = np.ascontiguousarray(np.stack([np.array([d.level(0.5 * (a + b)) for a, b in zip(bounds[:-1], bounds[1:])])
+                                            for d in dists]))
+    DP = _stack([np.concatenate(d.sine_arrays()) for d in dists], "disturbance")
     X0 = []
     for r, pp, lp, rp in zip(runs, PP, LP, RP):
         xp0 = r.plant.rest_state(np.zeros(n)) if r.x0 is None else np.asarray(r.x0, float)
@@ -165,7 +172,7 @@ def run_batch(runs, *, T: float = 3.0, dt: float = 5e-4, metrics: MetricSettings
     try:
         for a in range(0, N, chunk):
             b = min(N, a + chunk)
-            batch_kernel(PP[a:b], LP[a:b], RP[a:b], bounds, steps, LEVELS[a:b], DP[a:b], X0[a:b], float(blowup),
+            batch_kernel(PP3[a:b], LP[a:b], RP[a:b], bounds, steps, LEVELS[a:b], DP[a:b], X0[a:b], float(blowup),
                          AMP[a:b], ms, dec, DEC[a:b] if dec else DEC, VALS[a:b], CODES[a:b], STATUS[a:b],
                          TFAIL[a:b], IFAIL[a:b])
             if progress:

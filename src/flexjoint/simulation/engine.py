@@ -57,14 +57,16 @@ def _record(r, t, x, sig, w, wl, n, T_out, X_out, U_out, S_out, TAU_out, QD_out)
 
 
 @njit(inline=False)
-def rk4_run(pp, lp, rp, bounds, steps, levels, dp, x0, record_every, blowup,
+def rk4_run(PPs, lp, rp, bounds, steps, levels, dp, x0, record_every, blowup,
             T_out, X_out, U_out, S_out, TAU_out, QD_out):
     """Integrate the closed loop; returns (status, steps taken, failing state index, rows recorded).
 
-    Classical RK4.  The right-hand side is inlined once, inside the stage
-    loop.  Divergence: a plant state beyond ``blowup`` or any non-finite state.
+    Classical RK4.  ``PPs`` holds the packed plant of every segment (nseg rows):
+    the plant may change at a segment edge (a payload picked up mid-run); the
+    law keeps the nominal model it was built with.  Divergence: a plant state
+    beyond ``blowup`` or any non-finite state.
     """
-    n = int(pp[1])
+    n = int(PPs[0, 1])
     n_par = int(lp[4])
     wl = work_layout(n, n_par)
     w = np.zeros(wl.size)
@@ -80,6 +82,7 @@ def rk4_run(pp, lp, rp, bounds, steps, levels, dp, x0, record_every, blowup,
     for seg in range(nseg):
         t0 = bounds[seg]
         h = (bounds[seg + 1] - t0) / steps[seg]
+        pp = PPs[seg]
         last = seg == nseg - 1
         for j in range(steps[seg] + (1 if last else 0)):
             final = last and j == steps[seg]

@@ -12,9 +12,25 @@ from .result import DivergenceError, SimResult, state_names
 BLOWUP = 1.0e6
 
 
+def plant_segments(plant, plant_changes, bounds) -> np.ndarray:
+    """The packed plant of each segment [bounds[k], bounds[k+1]): the last change at or before it."""
+    changes = sorted(((float(t), p) for t, p in plant_changes), key=lambda c: c[0])
+    rows = []
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        mid = 0.5 * (a + b)
+        current = plant
+        for t, p in changes:
+            if t <= mid:
+                current = p
+        if current.n != plant.n:
+            raise ValueError("plant.changes: a changed plant must have the same joints")
+        rows.append(current.kernel())
+    return np.ascontiguousarray(np.vstack(rows))
+
+
 def simulate(plant, controller, reference, disturbance: Disturbance | None = None, *, T: float = 3.0,
              dt: float | None = None, x0=None, record_every: int = 1, blowup: float = BLOWUP,
-             settings: dict | None = None, rtol: float = 1e-6) -> SimResult:
+             settings: dict | None = None, rtol: float = 1e-6, plant_changes=()) -> SimResult:
     """Run the closed loop from t = 0 to T with RK4 steps no longer than ``dt``.
 
     dt: None chooses it from the closed loop's eigenvalues and ``rtol``
@@ -22,7 +38,9 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     x0: plant state (q, theta, q', theta'); default the rest state held against
     gravity at q(0) = 0 (SPEC section 1).  The controller state is reset from
     the first measurement, unless x0 also holds it (plant then controller
-    state, as SimResult.x rows).  Raises :class:`DivergenceError` on blow-up.
+    state, as SimResult.x rows).  plant_changes: (t, plant) pairs; from t on the
+    plant is that one (a payload change), stepped onto exactly; the law keeps
+    its nominal model.  Raises :class:`DivergenceError` on blow-up.
     """
     from .stepsize import choose_dt
     n = plant.n
@@ -60,13 +78,15 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     if not np.all(np.isfinite(x0_full)):
         raise ValueError("simulation.x0: must be finite")
 
-    _, levels, dp = disturbance.kernel(T)
-    bounds, steps = time_grid(T, dt, disturbance.edges(T))
+    bounds, steps = time_grid(T, dt, disturbance.edges(T) + [float(tc) for tc, _ in plant_changes])
+    levels = np.array([disturbance.level(0.5 * (a + b)) for a, b in zip(bounds[:-1], bounds[1:])])
+    dp = np.concatenate(disturbance.sine_arrays())
+    PPs = plant_segments(plant, plant_changes, bounds)
     N = int(steps.sum())
     R = n_records(N, int(record_every))
     nx = x0_full.size
     T_out, X_out, U_out, S_out, TAU_out, QD_out = allocate_outputs(R, nx, n)
-    status, k, idx, r = rk4_run(pp, lp, rp, bounds, steps, levels, dp, x0_full, int(record_every),
+    status, k, idx, r = rk4_run(PPs, lp, rp, bounds, steps, levels, dp, x0_full, int(record_every),
                                 float(blowup), T_out, X_out, U_out, S_out, TAU_out, QD_out)
     info = dict(settings or {})
     info.setdefault("controller", controller.settings())

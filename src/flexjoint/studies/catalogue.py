@@ -34,6 +34,11 @@ def spec_uncertainty():
                      controllers=["ra-oftc", "rac"], name="uncertainty")
 
 
+def spec_payload():
+    grid = {"plant.changes": [[]] + [[{"t": 1.5, "payload": m}] for m in (0.5, 1.0, 2.0, 4.0)]}
+    return SweepSpec(_paper(), None, grid=grid, controllers=["ra-oftc", "rac"], name="payload")
+
+
 def spec_filter():
     return SweepSpec(_paper(), None, grid={FILTER_KEYS: [50.0, 100.0, 200.0, 500.0, 1000.0, 2000.0, 5000.0]},
                      controllers=["ra-oftc"], name="filter")
@@ -55,7 +60,8 @@ def spec_reproduction(samples: int = 24, seed: int = 3):
                      samples=samples, seed=seed, controllers=["ra-oftc", "rac"], name="reproduction")
 
 
-STUDIES = {"stiffness": spec_stiffness, "uncertainty": spec_uncertainty, "filter": spec_filter,
+STUDIES = {"stiffness": spec_stiffness, "uncertainty": spec_uncertainty, "payload": spec_payload,
+           "filter": spec_filter,
            "disturbance": spec_disturbance, "reproduction": spec_reproduction}
 
 
@@ -82,6 +88,11 @@ def findings(name: str, df) -> str:
         df = df.copy()
         df["param:pulse (Nm)"] = [str(json.loads(v)[0]["amplitude"]) for v in df["param:disturbance.pulses"]]
         return _table(df, "pulse (Nm)", metrics + ["recovery_time[1]"])
+    if name == "payload":
+        df = df.copy()
+        df["param:payload (kg)"] = [(json.loads(v)[0]["payload"] if json.loads(v) else 0.0)
+                                    for v in df["param:plant.changes"]]
+        return _table(df, "payload (kg)", metrics + ["recovery_time[1]"])
     if name == "reproduction":
         from ..scenarios.paper import PAPER_TABLE1
         keys = [c for c in df.columns if c.startswith("param:") and c != "param:controller.kind"]
@@ -135,6 +146,11 @@ def run_study(name: str, out: Path, dask_address: str | None = None, progress: b
         plot_sweep(plot_df, out / f"{name}.png", metric="max_deviation[1]")
     elif name == "filter":
         plot_sweep(df, out / f"{name}.png", metric="max_torque[1]")
+    elif name == "payload":
+        df = df.copy()
+        df["param:payload (kg)"] = [(json.loads(v)[0]["payload"] if json.loads(v) else 0.0)
+                                    for v in df["param:plant.changes"]]
+        plot_sweep(df.drop(columns=["param:plant.changes"]), out / f"{name}.png", metric="rms[all]")
     elif name == "reproduction":
         plot_sweep(df, out / f"{name}.png", metric="rms[all]", x="plant.stiffness", y="controller.P_hat0_scale")
     else:
