@@ -22,12 +22,16 @@ class PlantLayout(NamedTuple):
     mc: int
     J: int
     K: int
+    D: int        # joint damping (n): the spring torque is K (theta - q) + D (theta' - q')
+    bv: int       # motor viscous friction (n)
+    Fc: int       # motor Coulomb friction (n), smoothed as Fc tanh(theta' / vc)
+    vc: int       # Coulomb smoothing velocity (n)
     size: int
 
 
 @njit
 def plant_layout(pp):
-    """Offsets of the packed plant: [kind, n, n_par, n_mc | P | mc | J | K]."""
+    """Offsets of the packed plant: [kind, n, n_par, n_mc | P | mc | J | K | D | bv | Fc | vc]."""
     kind = int(pp[0])
     n = int(pp[1])
     n_par = int(pp[2])
@@ -36,7 +40,11 @@ def plant_layout(pp):
     mc = P + n_par
     J = mc + n_mc
     K = J + n
-    return PlantLayout(kind, n, n_par, n_mc, P, mc, J, K, K + n)
+    D = K + n
+    bv = D + n
+    Fc = bv + n
+    vc = Fc + n
+    return PlantLayout(kind, n, n_par, n_mc, P, mc, J, K, D, bv, Fc, vc, vc + n)
 
 
 class LawLayout(NamedTuple):

@@ -187,8 +187,7 @@ def _cmd_run(args) -> int:
     sc = _load_with_overrides(args.scenario, args.set)
     s = sc.model.simulation
     print(f"flexjoint run: {sc.name} ({sc.controller.name}), T = {s.T:g} s ...", file=sys.stderr, flush=True)
-    r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, T=s.T, dt=s.dt, x0=sc.x0,
-                 record_every=s.record_every, rtol=s.rtol, plant_changes=sc.plant_changes,
+    r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs(),
                  settings={"scenario": sc.as_dict(),
                                                                       "controller": sc.controller.settings()})
     m = table1_metrics(r, sc.reference.peak_amplitude(), sc.metric_settings())
@@ -315,8 +314,7 @@ def _cmd_tune(args) -> int:
     rows = []
     for label, s_ in (("before", sc), ("after", tuned)):
         m = s_.model.simulation
-        r = simulate(s_.plant, s_.controller, s_.reference, s_.disturbance, T=m.T, x0=s_.x0,
-                     plant_changes=s_.plant_changes)
+        r = simulate(s_.plant, s_.controller, s_.reference, s_.disturbance, **s_.simulate_kwargs())
         rows.append((label, table1_metrics(r, s_.reference.peak_amplitude(), s_.metric_settings())))
     keys = list(rows[0][1])
     md = ["| criterion | before | after |", "|---|---|---|"]

@@ -10,6 +10,8 @@ section 1).  State x = (q, theta, q', theta'), 4n entries.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import math
+
 import numpy as np
 
 from .._jit import njit
@@ -31,6 +33,10 @@ class FlexibleJointPlant:
     K: tuple[float, ...]
     J: tuple[float, ...] | None = None
     name: str = field(default="flexible-joint robot")
+    damping: float | tuple = 0.0          # joint damping D: spring torque K (theta - q) + D (theta' - q')
+    motor_viscous: float | tuple = 0.0    # motor friction b_v theta' ...
+    motor_coulomb: float | tuple = 0.0    # ... + F_c tanh(theta' / v_c)  (smooth Coulomb)
+    coulomb_velocity: float | tuple = 0.01
 
     def __post_init__(self):
         n = self.rigid.n
@@ -43,6 +49,16 @@ class FlexibleJointPlant:
                 raise ValueError(f"{label}: needs 1 or {n} entries (one per joint), got {arr.size}")
             if not np.all(np.isfinite(arr) & (arr > 0)):
                 raise ValueError(f"{label}: must be positive and finite, got {arr.tolist()}")
+            object.__setattr__(self, attr, tuple(float(v) for v in arr))
+        for label, attr, positive in (("plant.damping", "damping", False), ("plant.motor_viscous", "motor_viscous", False),
+                                      ("plant.motor_coulomb", "motor_coulomb", False),
+                                      ("plant.coulomb_velocity", "coulomb_velocity", True)):
+            arr = np.atleast_1d(np.asarray(getattr(self, attr), dtype=float))
+            if arr.size == 1:
+                arr = np.full(n, arr[0])
+            if arr.shape != (n,) or not np.all(np.isfinite(arr)) or np.any(arr < 0) or (positive and np.any(arr <= 0)):
+                raise ValueError(f"{label}: needs 1 or {n} finite entries {'> 0' if positive else '>= 0'}, "
+                                 f"got {arr.tolist()}")
             object.__setattr__(self, attr, tuple(float(v) for v in arr))
 
     @property
@@ -57,11 +73,12 @@ class FlexibleJointPlant:
     def kernel(self) -> np.ndarray:
         """The packed parameters the kernels read: [kind, n, n_par, n_mc | P | mc | J | K]."""
         r = self.rigid
-        return np.array([r.kind, r.n, r.n_par, len(r.mc), *r.P, *r.mc, *self.J, *self.K], dtype=float)
+        return np.array([r.kind, r.n, r.n_par, len(r.mc), *r.P, *r.mc, *self.J, *self.K, *self.damping,
+                         *self.motor_viscous, *self.motor_coulomb, *self.coulomb_velocity], dtype=float)
 
     def with_stiffness(self, k) -> "FlexibleJointPlant":
-        return FlexibleJointPlant(self.rigid, K=tuple(np.broadcast_to(np.asarray(k, float), (self.n,))),
-                                  J=self.J, name=self.name)
+        from dataclasses import replace
+        return replace(self, K=tuple(np.broadcast_to(np.asarray(k, float), (self.n,))))
 
     def rest_state(self, q0) -> np.ndarray:
         """State at rest held against gravity: theta = q + K^-1 G(q) (SPEC section 1)."""
@@ -106,7 +123,9 @@ class FlexibleJointPlant:
 def plant_rhs(pp, x, dx, do, w, wl):
     """Right-hand side of eqs. (1)-(3) with w = -tau_d (22); writes dx[do:do + 4n].
 
-    q'' = M^-1 (Z + tau_d - C q' - G),  theta'' = J^-1 (u - Z),  Z = K (theta - q).
+    q'' = M^-1 (Z + tau_d - C q' - G),  theta'' = J^-1 (u - Z - f),  Z = K (theta - q).
+    Realism options (0 by default, so the printed model is unchanged): joint
+    damping adds D (theta' - q') to Z; motor friction f = b_v theta' + F_c tanh(theta' / v_c).
     x = (q, theta, q', theta') at offset 0; u and tau_d are read from the work space w.
     """
     pl = plant_layout(pp)
@@ -116,11 +135,14 @@ def plant_rhs(pp, x, dx, do, w, wl):
     rigid_Cv(pl.kind, pp, pl.P, w, wl.tp, x, 2 * n, x, 2 * n, w, wl.pa)    # C(q, q') q'
     rigid_G(pl.kind, pp, pl.P, pp, pl.mc, w, wl.tp, w, wl.pb)              # G(q)
     for i in range(n):
+        thd = x[3 * n + i]
         Z = pp[pl.K + i] * (x[n + i] - x[i])                               # eq. (3)
+        Z += pp[pl.D + i] * (thd - x[2 * n + i])                           # joint damping (option)
+        fric = pp[pl.bv + i] * thd + pp[pl.Fc + i] * math.tanh(thd / pp[pl.vc + i])   # motor friction (option)
         w[wl.pc + i] = Z + w[wl.tau_d + i] - w[wl.pa + i] - w[wl.pb + i]    # eq. (22), w = -tau_d
         dx[do + i] = x[2 * n + i]
-        dx[do + n + i] = x[3 * n + i]
-        dx[do + 3 * n + i] = (w[wl.u + i] - Z) / pp[pl.J + i]              # eq. (2)
+        dx[do + n + i] = thd
+        dx[do + 3 * n + i] = (w[wl.u + i] - Z - fric) / pp[pl.J + i]       # eq. (2)
     solve_spd(n, w, wl.M, w, wl.pc, dx, do + 2 * n, w, wl.L)               # eq. (1)
 
 

@@ -55,6 +55,31 @@ class PlantModel(_Strict):
     J: Vec = Field(default_factory=lambda: [0.1, 0.1])
     stiffness: Vec = 1.0e4
     changes: list[PlantChangeModel] = Field(default_factory=list)
+    damping: Vec = 0.0                 # realism, default off: joint damping D
+    motor_viscous: Vec = 0.0           # motor friction b_v theta' + F_c tanh(theta' / v_c)
+    motor_coulomb: Vec = 0.0
+    coulomb_velocity: Vec = 0.01
+
+
+class SensorsModel(_Strict):
+    """Realism, default off (ideal sensors); needs simulation.control_rate."""
+
+    counts_link: float | None = None
+    counts_motor: float | None = None
+    noise_link: float = 0.0
+    noise_motor: float = 0.0
+    bias_link: Vec = 0.0
+    bias_motor: Vec = 0.0
+    velocity_filter: float = 0.0
+    seed: int = 0
+    ideal_velocity: bool = False
+
+
+class ActuatorsModel(_Strict):
+    """Realism, default off; needs simulation.control_rate."""
+
+    torque_limit: Vec = float("inf")
+    rate_limit: Vec = float("inf")
 
 
 class InitialModel(_Strict):
@@ -162,6 +187,8 @@ class SimulationModel(_Strict):
     dt: float | None = None
     record_every: int = 1
     rtol: float = 1e-6
+    control_rate: float | None = None   # Hz: sampled-data control with ZOH (default: continuous)
+    delay: bool = False                 # one-sample computation delay (sampled mode)
 
 
 class MetricsModel(_Strict):
@@ -179,6 +206,8 @@ class ScenarioModel(_Strict):
     reference: ReferenceModel
     disturbance: DisturbanceModel = Field(default_factory=DisturbanceModel)
     controller: ControllerModel = Field(default_factory=ControllerModel)
+    sensors: SensorsModel | None = None
+    actuators: ActuatorsModel | None = None
     simulation: SimulationModel = Field(default_factory=SimulationModel)
     metrics: MetricsModel = Field(default_factory=MetricsModel)
 
@@ -258,6 +287,13 @@ class Scenario:
     disturbance: object
     x0: np.ndarray
     plant_changes: list = None
+    sampled: object = None
+
+    def simulate_kwargs(self) -> dict:
+        """Keyword arguments for flexjoint.simulate that this scenario implies."""
+        s = self.model.simulation
+        return dict(T=s.T, dt=s.dt, x0=self.x0, record_every=s.record_every, rtol=s.rtol,
+                    plant_changes=self.plant_changes, sampled=self.sampled)
 
     @property
     def name(self) -> str:
@@ -300,7 +336,9 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
             raise ScenarioError(f"plant.g: must be positive, got {pm.g:g}")
         rigid = two_link(P=pm.P, g=pm.g, J=tuple(_vec("plant.J", pm.J, 2)))
         n = rigid.n
-        plant = FlexibleJointPlant(rigid, K=tuple(np.atleast_1d(np.asarray(pm.stiffness, float))))
+        plant = FlexibleJointPlant(rigid, K=tuple(np.atleast_1d(np.asarray(pm.stiffness, float))),
+                                   damping=pm.damping, motor_viscous=pm.motor_viscous,
+                                   motor_coulomb=pm.motor_coulomb, coulomb_velocity=pm.coulomb_velocity)
         changes = []
         for i, ch in enumerate(pm.changes):
             lab = f"plant.changes[{i}]"
@@ -313,7 +351,8 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
                     raise ScenarioError(f"{lab}.payload: must be >= 0 kg, got {ch.payload:g}")
                 l1, l2 = _vec(f"{lab}.link_lengths", ch.link_lengths, 2)
                 Pn = list(np.asarray(rigid.P) + ch.payload * np.array([l1 * l1, l2 * l2, l1 * l2, l1, l2]))
-            changes.append((ch.t, FlexibleJointPlant(two_link(P=Pn, g=pm.g, J=rigid.J), K=plant.K)))
+            from dataclasses import replace as _replace
+            changes.append((ch.t, _replace(plant, rigid=two_link(P=Pn, g=pm.g, J=rigid.J))))
 
         # reference
         r = m.reference
@@ -420,13 +459,29 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
             raise ScenarioError(f"simulation.dt: must be in (0, T = {s.T:g}] s, got {s.dt:g}")
         if s.record_every < 1:
             raise ScenarioError(f"simulation.record_every: must be >= 1, got {s.record_every}")
+        sampled = None
+        if s.control_rate is not None or m.sensors is not None or m.actuators is not None or s.delay:
+            from ..simulation.sampled import Actuators, Sampled, Sensors
+            if s.control_rate is None:
+                raise ScenarioError("simulation.control_rate: sensors, actuators and delay need a controller "
+                                    "rate in Hz (sampled-data control)")
+            sens = Sensors(**m.sensors.model_dump()) if m.sensors else Sensors()
+            acts = Actuators(**m.actuators.model_dump()) if m.actuators else Actuators()
+            sens.pack(n)
+            acts.pack(n)
+            sampled = Sampled(s.control_rate, s.delay, sens, acts)
+            if s.dt is not None:
+                sampled.check(s.dt, [0.0, *dist.edges(s.T), *[t for t, _ in changes], s.T])
+            else:
+                raise ScenarioError("simulation.dt: sampled-data control needs the plant step set "
+                                    "(a divisor of 1 / control_rate)")
         if not 0 < m.metrics.band_frac < 1:
             raise ScenarioError(f"metrics.band_frac: must be in (0, 1), got {m.metrics.band_frac:g}")
     except ScenarioError:
         raise
     except (ValueError, FileNotFoundError) as exc:
         raise ScenarioError(str(exc).splitlines()[0]) from None
-    return Scenario(m, source, plant, spec, ref, dist, x0, changes)
+    return Scenario(m, source, plant, spec, ref, dist, x0, changes, sampled)
 
 
 def load(path) -> Scenario:

@@ -30,7 +30,7 @@ def plant_segments(plant, plant_changes, bounds) -> np.ndarray:
 
 def simulate(plant, controller, reference, disturbance: Disturbance | None = None, *, T: float = 3.0,
              dt: float | None = None, x0=None, record_every: int = 1, blowup: float = BLOWUP,
-             settings: dict | None = None, rtol: float = 1e-6, plant_changes=()) -> SimResult:
+             settings: dict | None = None, rtol: float = 1e-6, plant_changes=(), sampled=None) -> SimResult:
     """Run the closed loop from t = 0 to T with RK4 steps no longer than ``dt``.
 
     dt: None chooses it from the closed loop's eigenvalues and ``rtol``
@@ -40,7 +40,9 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     the first measurement, unless x0 also holds it (plant then controller
     state, as SimResult.x rows).  plant_changes: (t, plant) pairs; from t on the
     plant is that one (a payload change), stepped onto exactly; the law keeps
-    its nominal model.  Raises :class:`DivergenceError` on blow-up.
+    its nominal model.  sampled: a :class:`flexjoint.simulation.sampled.Sampled` runs the
+    controller at its own rate with sensors and actuators (simulation/sampled.py).
+    Raises :class:`DivergenceError` on blow-up.
     """
     from .stepsize import choose_dt
     n = plant.n
@@ -86,8 +88,22 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     R = n_records(N, int(record_every))
     nx = x0_full.size
     T_out, X_out, U_out, S_out, TAU_out, QD_out = allocate_outputs(R, nx, n)
-    status, k, idx, r = rk4_run(PPs, lp, rp, bounds, steps, levels, dp, x0_full, int(record_every),
-                                float(blowup), T_out, X_out, U_out, S_out, TAU_out, QD_out)
+    if sampled is None:
+        status, k, idx, r = rk4_run(PPs, lp, rp, bounds, steps, levels, dp, x0_full, int(record_every),
+                                    float(blowup), T_out, X_out, U_out, S_out, TAU_out, QD_out)
+    else:
+        from .sampled import noise_samples, sampled_run
+        every = sampled.check(float(dt), bounds)
+        if np.any(np.abs(np.diff(bounds) / steps - dt) > 1e-9 * dt):
+            raise ValueError(f"simulation.dt: {dt:g} s must divide every segment of the run exactly in sampled mode")
+        n_samp = N // every + 2
+        sens = sampled.sensors.pack(n)
+        act = sampled.actuators.pack(n)
+        noise = noise_samples(sampled.sensors, n_samp, n)
+        prev0 = np.concatenate([xp0[:2 * n] + sens[5:5 + 2 * n], np.zeros(2 * n)])
+        status, k, idx, r = sampled_run(PPs, lp, rp, bounds, steps, levels, dp, x0_full, every,
+                                        int(bool(sampled.delay)), sens, act, noise, prev0, int(record_every),
+                                        float(blowup), T_out, X_out, U_out, S_out, TAU_out, QD_out)
     info = dict(settings or {})
     info.setdefault("controller", controller.settings())
     info.setdefault("simulation", {"T": float(T), "dt": float(dt), "steps": N, "record_every": int(record_every),

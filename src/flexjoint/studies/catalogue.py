@@ -125,8 +125,13 @@ def findings(name: str, df) -> str:
 
 def run_study(name: str, out: Path, dask_address: str | None = None, progress: bool = True) -> int:
     if name == "list":
-        for k in [*STUDIES, "conservatism"]:
+        for k in [*STUDIES, "conservatism", "output-feedback"]:
             print(k)
+        return 0
+    if name == "output-feedback":
+        from .output_feedback import run_output_feedback
+        out.mkdir(parents=True, exist_ok=True)
+        run_output_feedback(out, progress=(lambda m: print(m, file=sys.stderr)) if progress else None)
         return 0
     if name == "conservatism":
         from .conservatism import run_conservatism
@@ -134,7 +139,7 @@ def run_study(name: str, out: Path, dask_address: str | None = None, progress: b
         run_conservatism(out, progress=(lambda m: print(m, file=sys.stderr)) if progress else None)
         return 0
     if name not in STUDIES:
-        raise ValueError(f"study: unknown study {name!r}; choose one of {', '.join([*STUDIES, 'conservatism'])}")
+        raise ValueError(f"study: unknown study {name!r}; choose one of {', '.join([*STUDIES, 'conservatism', 'output-feedback'])}")
     out.mkdir(parents=True, exist_ok=True)
     spec = STUDIES[name]()
     pq = out / f"{name}.parquet"

@@ -152,6 +152,10 @@ def _run_chunk(points, base_dir, dt_override=None):
             continue
         runs.append((sc, row))
     groups = {}
+    sampled_runs = [(sc, row) for sc, row in runs if sc.sampled is not None]
+    runs = [(sc, row) for sc, row in runs if sc.sampled is None]
+    for sc, row in sampled_runs:           # sampled-data runs: one by one (the batch engine is continuous)
+        rows.append(_single_row(sc, row))
     for sc, row in runs:
         s = sc.model.simulation
         if dt_override:
@@ -174,6 +178,24 @@ def _run_chunk(points, base_dir, dt_override=None):
             row["error"] = ""
             rows.append(row)
     return rows
+
+
+def _single_row(sc, row):
+    from ..metrics.table1 import metric_names, table1_metrics
+    from ..simulation import DivergenceError, simulate
+    try:
+        r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs())
+        m = table1_metrics(r, sc.reference.peak_amplitude(), sc.metric_settings())
+        row.update({k: (float(v) if isinstance(v, float) else np.nan) for k, v in m.items()})
+        row.update(controller=sc.controller.name, diverged=False, t_diverged=np.nan, diverged_signal="",
+                   dt=float(r.settings["simulation"]["dt"]), error="")
+    except DivergenceError as exc:
+        row.update({k: np.nan for k in metric_names(sc.plant.n)})
+        row.update(controller=sc.controller.name, diverged=True, t_diverged=exc.t, diverged_signal=exc.signal,
+                   dt=np.nan, error="")
+    except ValueError as exc:
+        row.update(error=str(exc), diverged=False)
+    return row
 
 
 def _write_part(rows, parts_dir: Path, index: int):

@@ -1,0 +1,136 @@
+"""Realism: sampled-data control, sensors, actuators, friction; every option off equals the printed model."""
+import math
+
+import numpy as np
+import pytest
+
+from flexjoint import DivergenceError, FlexibleJointPlant, simulate, two_link
+from flexjoint._layout import work_layout
+from flexjoint.scenarios.schema import ScenarioError, build, load, packaged_data, set_path
+from flexjoint.simulation.sampled import Actuators, Sampled, Sensors, measure
+from flexjoint.studies.sweep import _for_controller
+
+T = 0.6
+
+
+def test_options_off_equal_the_continuous_engine():
+    d = packaged_data("paper")
+    for k, v in (("plant.damping", 0.0), ("plant.motor_viscous", 0.0), ("plant.motor_coulomb", 0.0)):
+        d = set_path(d, k, v)
+    a, b = load("paper"), build(d)
+    ra = simulate(a.plant, a.controller, a.reference, a.disturbance, **{**a.simulate_kwargs(), "T": T})
+    rb = simulate(b.plant, b.controller, b.reference, b.disturbance, **{**b.simulate_kwargs(), "T": T})
+    np.testing.assert_array_equal(ra.x, rb.x)
+    assert b.sampled is None
+
+
+def test_sampled_loop_approaches_the_continuous_one_as_the_rate_grows():
+    sc = load("paper")
+    cont = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, T=T, dt=5e-5, x0=sc.x0)
+    errs = []
+    for rate in (2500, 5000, 10000, 20000):
+        r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, T=T, dt=5e-5, x0=sc.x0,
+                     sampled=Sampled(rate))
+        errs.append(np.max(np.abs(r.q - cont.q)))
+    assert all(a > b for a, b in zip(errs, errs[1:]))
+    ratios = [a / b for a, b in zip(errs, errs[1:])]
+    assert all(1.5 < q < 2.6 for q in ratios), ratios          # first order in Ts (zero-order hold)
+    assert errs[-1] < 5e-4
+
+
+def test_one_sample_delay_changes_the_loop():
+    sc = load("paper")
+    a = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, T=T, dt=1e-4, x0=sc.x0, sampled=Sampled(5000))
+    b = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, T=T, dt=1e-4, x0=sc.x0,
+                 sampled=Sampled(5000, delay=True))
+    assert np.max(np.abs(a.u - b.u)) > 1.0
+
+
+def _measure(sens, x, noise_row, full_state=1, Ts=1e-3, prev=None):
+    n = 2
+    wl = work_layout(n, 5)
+    w = np.zeros(wl.size)
+    prev = np.zeros(4 * n) if prev is None else prev
+    measure(full_state, n, np.asarray(x, float), sens.pack(n), np.asarray(noise_row, float), Ts, prev, w, wl)
+    return w[wl.meas:wl.meas + 4 * n].copy()
+
+
+def test_quantisation_noise_and_bias_have_the_statistics_they_claim():
+    rng = np.random.default_rng(0)
+    counts = 2 ** 12
+    step = 2 * math.pi / counts
+    sens = Sensors(counts_link=counts, counts_motor=counts)
+    errs = []
+    for _ in range(4000):
+        x = np.concatenate([rng.uniform(-1, 1, 4), np.zeros(4)])
+        m = _measure(sens, x, np.zeros(4))
+        errs.append(m[:4] - x[:4])
+        assert np.allclose(np.round(m[:4] / step), m[:4] / step)        # on the encoder grid
+    errs = np.concatenate(errs)
+    assert np.max(np.abs(errs)) <= step / 2 + 1e-15
+    assert abs(np.mean(errs)) < 0.02 * step
+    assert np.std(errs) == pytest.approx(step / math.sqrt(12), rel=0.03)
+    sens = Sensors(noise_link=1e-3, noise_motor=2e-3, bias_link=(0.01, -0.02))
+    draws = rng.standard_normal((20000, 4))
+    ms = np.array([_measure(sens, np.zeros(8), d)[:4] for d in draws[:4000]])
+    np.testing.assert_allclose(ms.mean(axis=0), [0.01, -0.02, 0.0, 0.0], atol=2e-4)
+    np.testing.assert_allclose(ms.std(axis=0), [1e-3, 1e-3, 2e-3, 2e-3], rtol=0.05)
+
+
+def test_full_state_law_never_reads_the_true_velocity():
+    """The measurement depends on the angles only: changing the true velocities changes nothing."""
+    sens = Sensors(counts_link=2 ** 16, counts_motor=2 ** 16)
+    x = np.array([0.1, -0.2, 0.1005, -0.199, 0.0, 0.0, 0.0, 0.0])
+    prev = np.concatenate([[0.0999, -0.2001, 0.1004, -0.1991], np.zeros(4)])
+    a = _measure(sens, x, np.zeros(4), prev=prev.copy())
+    x2 = x.copy()
+    x2[4:] = [5.0, -3.0, 100.0, 7.0]
+    b = _measure(sens, x2, np.zeros(4), prev=prev.copy())
+    np.testing.assert_array_equal(a, b)
+    # the velocities it does get are the backward differences of the measured angles
+    np.testing.assert_allclose(a[4:], (a[:4] - prev[:4]) / 1e-3)
+    assert np.all(np.isnan(_measure(sens, x, np.zeros(4), full_state=0)[4:]))   # output feedback: none
+
+
+def test_saturation_and_rate_limit_are_never_exceeded():
+    sc = load("paper")
+    acts = Actuators(torque_limit=(150.0, 90.0), rate_limit=2e5)
+    r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, T=T, dt=1e-4, x0=sc.x0,
+                 sampled=Sampled(5000, actuators=acts))
+    assert np.all(np.abs(r.u[:, 0]) <= 150.0 + 1e-12) and np.all(np.abs(r.u[:, 1]) <= 90.0 + 1e-12)
+    assert np.isclose(np.abs(r.u[:, 0]).max(), 150.0)               # the limit was active
+    du = np.abs(np.diff(r.u, axis=0)) / 1e-4
+    assert du.max() <= 2e5 * 2 + 1e-6                                # per sample (2 plant steps), within 2e5 Ts
+
+
+def test_rac_with_encoders_runs_on_differentiated_angles():
+    rac = build(_for_controller(packaged_data("paper"), "rac"))
+    r = simulate(rac.plant, rac.controller, rac.reference, rac.disturbance, T=T, dt=1e-4, x0=rac.x0,
+                 sampled=Sampled(5000, sensors=Sensors(counts_link=2 ** 16, counts_motor=2 ** 16)))
+    assert np.all(np.isfinite(r.x))
+
+
+def test_friction_and_damping_dissipate_energy():
+    plant = FlexibleJointPlant(two_link(), K=1e4, damping=2.0, motor_viscous=0.5, motor_coulomb=0.3)
+    x = np.array([0.3, -0.2, 0.31, -0.19, 0.5, -0.5, 1.0, 0.0])
+    E = [plant.energy(x)]
+    for _ in range(400):
+        x = plant.step(x, np.zeros(2), 1e-4)
+        E.append(plant.energy(x))
+    assert np.all(np.diff(E) < 1e-9) and E[-1] < 0.99 * E[0]
+    with pytest.raises(ValueError, match="plant.damping"):
+        FlexibleJointPlant(two_link(), K=1e4, damping=-1.0)
+
+
+def test_scenario_realism_options_and_their_errors():
+    d = set_path(packaged_data("paper"), "sensors", {"counts_link": 4096})
+    with pytest.raises(ScenarioError, match="simulation.control_rate: sensors, actuators and delay need"):
+        build(d)
+    d = set_path(d, "simulation.control_rate", 3000.0)
+    with pytest.raises(ScenarioError, match="must be a whole number of plant steps"):
+        build(d)
+    d = set_path(d, "simulation.control_rate", 5000.0)
+    sc = build(d)
+    assert sc.sampled.rate == 5000.0 and sc.sampled.sensors.counts_link == 4096
+    with pytest.raises(ScenarioError, match="sensors.counts_link: must be at least 2"):
+        build(set_path(d, "sensors.counts_link", 1))
