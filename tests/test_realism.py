@@ -134,3 +134,25 @@ def test_scenario_realism_options_and_their_errors():
     assert sc.sampled.rate == 5000.0 and sc.sampled.sensors.counts_link == 4096
     with pytest.raises(ScenarioError, match="sensors.counts_link: must be at least 2"):
         build(set_path(d, "sensors.counts_link", 1))
+
+
+def test_nominal_model_error_is_what_the_law_believes():
+    """controller.nominal changes the law's J, K, P (model error); the plant is untouched."""
+    d = set_path(packaged_data("paper"), "controller.nominal", {"J": [0.12, 0.12], "stiffness": 8000.0})
+    sc = build(d)
+    assert sc.nominal.J == (0.12, 0.12) and sc.nominal.K == (8000.0, 8000.0)
+    assert sc.plant.J == (0.1, 0.1) and sc.plant.K == (1e4, 1e4)
+    a = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **{**sc.simulate_kwargs(), "T": T})
+    ref = load("paper")
+    b = simulate(ref.plant, ref.controller, ref.reference, ref.disturbance, **{**ref.simulate_kwargs(), "T": T})
+    assert np.max(np.abs(a.u - b.u)) > 1.0
+    assert np.all(np.isfinite(a.x))
+
+
+def test_output_feedback_study_point_is_seeded():
+    from flexjoint.studies.output_feedback import run_point
+    a = run_point("ra-oftc", False, 5000.0, 2.0 ** 16, 1e-4, seed=3, T=0.8)
+    b = run_point("ra-oftc", False, 5000.0, 2.0 ** 16, 1e-4, seed=3, T=0.8)
+    c = run_point("ra-oftc", False, 5000.0, 2.0 ** 16, 1e-4, seed=4, T=0.8)
+    assert a == b
+    assert a["hf_u"] != c["hf_u"]

@@ -167,8 +167,17 @@ class GainsModel(_Strict):
     kv: Vec | None = None
 
 
+class NominalModel(_Strict):
+    """What the controller believes (model error on the plant side): default, the true plant."""
+
+    P: list[float] | None = None
+    J: Vec | None = None
+    stiffness: Vec | None = None
+
+
 class ControllerModel(_Strict):
     kind: Literal["ra-oftc", "rac"] = "ra-oftc"
+    nominal: NominalModel | None = None
     reading: Literal["paper", "implementable"] | None = None
     regressor: Literal["improved", "standard"] | None = None
     fast_gains: Literal["constant", "computed"] | None = None
@@ -288,12 +297,13 @@ class Scenario:
     x0: np.ndarray
     plant_changes: list = None
     sampled: object = None
+    nominal: object = None
 
     def simulate_kwargs(self) -> dict:
         """Keyword arguments for flexjoint.simulate that this scenario implies."""
         s = self.model.simulation
         return dict(T=s.T, dt=s.dt, x0=self.x0, record_every=s.record_every, rtol=s.rtol,
-                    plant_changes=self.plant_changes, sampled=self.sampled)
+                    plant_changes=self.plant_changes, sampled=self.sampled, nominal=self.nominal)
 
     @property
     def name(self) -> str:
@@ -439,7 +449,16 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
                 if getattr(c, k) is not None:
                     kw[k] = getattr(c, k)
             spec = RAC(**kw)
-        spec.kernel(plant)          # validates every gain, naming controller.gains.*
+        nominal = None
+        if c.nominal is not None:
+            from dataclasses import replace as _rep
+            nm = c.nominal
+            nrig = two_link(P=nm.P if nm.P is not None else rigid.P, g=pm.g,
+                            J=tuple(_vec("controller.nominal.J", nm.J, n)) if nm.J is not None else rigid.J)
+            nominal = _rep(plant, rigid=nrig, J=nrig.J,
+                           K=tuple(_vec("controller.nominal.stiffness", nm.stiffness, n)) if nm.stiffness is not None
+                           else plant.K)
+        spec.kernel(nominal or plant)   # validates every gain, naming controller.gains.*
 
         # initial state
         ini = m.initial
@@ -481,7 +500,7 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
         raise
     except (ValueError, FileNotFoundError) as exc:
         raise ScenarioError(str(exc).splitlines()[0]) from None
-    return Scenario(m, source, plant, spec, ref, dist, x0, changes, sampled)
+    return Scenario(m, source, plant, spec, ref, dist, x0, changes, sampled, nominal)
 
 
 def load(path) -> Scenario:

@@ -43,6 +43,7 @@ class BatchRun:
     x0: np.ndarray | None = None
     params: dict = field(default_factory=dict)
     plant_changes: tuple = ()       # (t, plant) pairs, as simulate()
+    nominal: object = None          # the model the law is built from (default: the plant)
 
 
 @dataclass
@@ -136,7 +137,7 @@ def run_batch(runs, *, T: float = 3.0, dt: float = 5e-4, metrics: MetricSettings
             raise ValueError("batch: every run needs the same plant-change times; split the batch")
     PP3 = np.ascontiguousarray(np.stack([plant_segments(r.plant, r.plant_changes, bounds_) for r in runs]))
     PP = _stack([r.plant.kernel() for r in runs], "robot")
-    LP = _stack([r.controller.kernel(r.plant) for r in runs], "controller")
+    LP = _stack([r.controller.kernel(r.nominal or r.plant) for r in runs], "controller")
     RP = _stack([r.reference.kernel() for r in runs], "reference")
     LEVELS = np.ascontiguousarray(np.stack([np.array([d.level(0.5 * (a + b)) for a, b in zip(bounds[:-1], bounds[1:])])
                                             for d in dists]))

@@ -30,7 +30,8 @@ def plant_segments(plant, plant_changes, bounds) -> np.ndarray:
 
 def simulate(plant, controller, reference, disturbance: Disturbance | None = None, *, T: float = 3.0,
              dt: float | None = None, x0=None, record_every: int = 1, blowup: float = BLOWUP,
-             settings: dict | None = None, rtol: float = 1e-6, plant_changes=(), sampled=None) -> SimResult:
+             settings: dict | None = None, rtol: float = 1e-6, plant_changes=(), sampled=None,
+             nominal=None) -> SimResult:
     """Run the closed loop from t = 0 to T with RK4 steps no longer than ``dt``.
 
     dt: None chooses it from the closed loop's eigenvalues and ``rtol``
@@ -42,6 +43,8 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     plant is that one (a payload change), stepped onto exactly; the law keeps
     its nominal model.  sampled: a :class:`flexjoint.simulation.sampled.Sampled` runs the
     controller at its own rate with sensors and actuators (simulation/sampled.py).
+    nominal: the FlexibleJointPlant the law is built from (its J, K, P); default
+    the true plant (model error on the plant side otherwise).
     Raises :class:`DivergenceError` on blow-up.
     """
     from .stepsize import choose_dt
@@ -50,7 +53,7 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
         raise ValueError(f"simulation.T: must be a positive duration in s, got {T}")
     if dt is not None and not (np.isfinite(dt) and 0 < dt <= T):
         raise ValueError(f"simulation.dt: must be in (0, T = {T}] s, got {dt}")
-    choice = choose_dt(plant, controller, reference, disturbance, T=T,
+    choice = choose_dt(plant, controller, reference, disturbance, T=T, nominal=nominal,
                        x0=None if x0 is None else np.asarray(x0, float)[:4 * n], rtol=rtol)
     if dt is None:
         dt = choice.dt
@@ -66,7 +69,9 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     if disturbance.n != n:
         raise ValueError(f"disturbance: has {disturbance.n} joints, the plant has {n}")
     pp = plant.kernel()
-    lp = controller.kernel(plant)
+    if nominal is not None and nominal.n != n:
+        raise ValueError("controller.nominal: the nominal model needs the plant's joints")
+    lp = controller.kernel(nominal or plant)
     rp = reference.kernel()
     n_par = int(lp[4])
     xp0 = plant.rest_state(np.zeros(n)) if x0 is None else np.asarray(x0, float)

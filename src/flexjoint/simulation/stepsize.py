@@ -68,11 +68,11 @@ class StepChoice:
     eigenvalues: np.ndarray
 
 
-def closed_loop_jacobian(plant, controller, reference, disturbance=None, x0=None, t: float = 0.0):
+def closed_loop_jacobian(plant, controller, reference, disturbance=None, x0=None, t: float = 0.0, nominal=None):
     """Central-difference Jacobian of the closed loop at (t, x0); returns (J, x)."""
     from .disturbance import Disturbance
     n = plant.n
-    pp, lp, rp = plant.kernel(), controller.kernel(plant), reference.kernel()
+    pp, lp, rp = plant.kernel(), controller.kernel(nominal or plant), reference.kernel()
     dist = disturbance or Disturbance(n=n)
     _, levels, dp = dist.kernel(max(t, 1e-9) * 2 + 1.0)
     xp0 = plant.rest_state(np.zeros(n)) if x0 is None else np.asarray(x0, float)
@@ -97,9 +97,9 @@ def closed_loop_jacobian(plant, controller, reference, disturbance=None, x0=None
 
 
 def choose_dt(plant, controller, reference, disturbance=None, *, T: float = 3.0, x0=None, safety: float = 0.5,
-              rtol: float = 1e-6, dt_max: float = 1e-2) -> StepChoice:
+              rtol: float = 1e-6, dt_max: float = 1e-2, nominal=None) -> StepChoice:
     """The engine's automatic step (see the module docstring)."""
-    J, _ = closed_loop_jacobian(plant, controller, reference, disturbance, x0)
+    J, _ = closed_loop_jacobian(plant, controller, reference, disturbance, x0, nominal=nominal)
     lam = np.linalg.eigvals(J)
     stable_dirs = lam[(lam.real < 0) & (np.abs(lam) > 1e-9)]
     dt_stab = dt_max / safety

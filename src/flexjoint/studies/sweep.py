@@ -163,14 +163,15 @@ def _run_chunk(points, base_dir, dt_override=None):
         elif s.dt is not None:
             dt = float(s.dt)
         else:   # the run's own automatic step, rounded down to 3 significant digits so that twins share a call
-            dt = choose_dt(sc.plant, sc.controller, sc.reference, sc.disturbance, T=s.T, x0=sc.x0).dt
+            dt = choose_dt(sc.plant, sc.controller, sc.reference, sc.disturbance, T=s.T, x0=sc.x0,
+                           nominal=sc.nominal).dt
             dt = float(np.floor(dt / 10 ** np.floor(np.log10(dt) - 2)) * 10 ** np.floor(np.log10(dt) - 2))
         key = (s.T, tuple(sc.disturbance.edges(s.T)), tuple(t for t, _ in sc.plant_changes),
                sc.model.metrics.model_dump_json(), dt)
         groups.setdefault(key, []).append((sc, row))
     for (T, _, _, _, dt), members in groups.items():
         bruns = [BatchRun(sc.plant, sc.controller, sc.reference, sc.disturbance, sc.x0,
-                          plant_changes=tuple(sc.plant_changes)) for sc, _ in members]
+                          plant_changes=tuple(sc.plant_changes), nominal=sc.nominal) for sc, _ in members]
         res = run_batch(bruns, T=T, dt=dt, metrics=members[0][0].metric_settings())
         for (sc, row), (_, trow) in zip(members, res.table.iterrows()):
             row.update({k: trow[k] for k in res.table.columns})
