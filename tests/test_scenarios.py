@@ -41,7 +41,7 @@ def test_paper_toml_is_the_section6_setup():
     ("initial.q", [0, 0, 0], "initial.q: needs 1 or 2 entries, got [0, 0, 0]"),
     ("simulation.dt", -1.0, "simulation.dt: must be in (0, T = 3] s, got -1"),
     ("simulation.record_every", 0, "simulation.record_every: must be >= 1"),
-    ("plant.mass", 3.0, "plant.mass: unknown key; allowed here: J, P, changes, g, robot, stiffness"),
+    ("plant.mass", 3.0, "plant.mass: unknown key; allowed here: J, P, changes, coulomb_velocity, damping, g,"),
     ("controller.h0dot", "filter", "controller.h0dot: only for kind = 'rac'"),
 ])
 def test_validation_is_one_line_naming_the_key(path, value, message):
