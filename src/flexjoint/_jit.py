@@ -37,7 +37,7 @@ def cache_dir() -> Path:
 CACHE_DIR = str(cache_dir())
 
 
-def njit(fn=None, *, inline: bool = False, parallel: bool = False):
+def njit(fn=None, *, inline: bool = False, parallel: bool = False, nrt: bool = True):
     """numba.njit(cache=True) into :data:`CACHE_DIR` (the setting is restored afterwards).
 
     ``inline=True`` inlines at numba-IR level (``inline='always'``); the
@@ -45,11 +45,13 @@ def njit(fn=None, *, inline: bool = False, parallel: bool = False):
     third of the time.  ``parallel=True`` for the batch kernels (prange).
     """
     if fn is None:
-        return lambda f: njit(f, inline=inline, parallel=parallel)
+        return lambda f: njit(f, inline=inline, parallel=parallel, nrt=nrt)
     old = numba.config.CACHE_DIR
     numba.config.CACHE_DIR = CACHE_DIR
     try:
-        return numba.njit(cache=True, inline="always" if inline else "never", parallel=parallel,
-                          error_model="numpy")(fn)
+        opts = dict(cache=True, inline="always" if inline else "never", parallel=parallel, error_model="numpy")
+        if not nrt:
+            opts["_nrt"] = False
+        return numba.njit(**opts)(fn)
     finally:
         numba.config.CACHE_DIR = old

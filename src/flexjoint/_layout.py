@@ -29,7 +29,7 @@ class PlantLayout(NamedTuple):
     size: int
 
 
-@njit
+@njit(nrt=False)
 def plant_layout(pp):
     """Offsets of the packed plant: [kind, n, n_par, n_mc | P | mc | J | K | D | bv | Fc | vc]."""
     kind = int(pp[0])
@@ -93,7 +93,7 @@ LAW_BLOCKS = ("mc", "J", "K", "Lam", "Ks", "Gamma", "Gamma_d", "a", "A1", "B1", 
               "kv", "P_hat0", "d_hat0", "P_true")
 
 
-@njit
+@njit(nrt=False)
 def law_layout(lp):
     """Offsets of the packed law: header (16 slots), then the blocks of LAW_BLOCKS in order."""
     n = int(lp[3])
@@ -163,7 +163,7 @@ class WorkLayout(NamedTuple):
     size: int
 
 
-@njit
+@njit(nrt=False)
 def work_layout(n, n_par):
     u = 0
     tau_d = u + n

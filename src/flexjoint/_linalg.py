@@ -6,7 +6,7 @@ import math
 from ._jit import njit
 
 
-@njit
+@njit(nrt=False)
 def solve_spd(n, A, ao, b, bo, out, oo, L, lo):
     """Solve A x = b, A symmetric positive definite (n x n at A[ao:]); x -> out[oo:].
 
@@ -45,7 +45,7 @@ def solve_spd(n, A, ao, b, bo, out, oo, L, lo):
         out[oo + i] = acc / L[lo + i * n + i]
 
 
-@njit
+@njit(nrt=False)
 def norm(n, x, xo):
     """Euclidean norm of x[xo:xo+n]."""
     acc = 0.0
@@ -54,7 +54,7 @@ def norm(n, x, xo):
     return math.sqrt(acc)
 
 
-@njit
+@njit(nrt=False)
 def sign(x):
     """sign() of eq. (35): 1, 0 or -1."""
     if x > 0.0:

@@ -50,7 +50,7 @@ def state_size(n: int, n_par: int) -> int:
     return 2 * n + n_par + 3
 
 
-@njit
+@njit(nrt=False)
 def law_eval(lp, xc, xco, dxc, dxo, sig, so, w, wl):
     """Torque u (-> w[wl.u:]), controller-state derivative (-> dxc[dxo:]) and signals (-> sig[so:]).
 
@@ -218,7 +218,7 @@ def law_eval(lp, xc, xco, dxc, dxo, sig, so, w, wl):
             dxc[o + j] = (w[wl.f + j] * ns * ns - lp[ll.a + j] * xc[dh + j]) / lp[ll.Gamma_d + j]  # (37) / (68)
 
 
-@njit
+@njit(nrt=False)
 def law_initial_state(lp, xc, dxc, sig, w, wl):
     """Controller state at the first measurement (in w[wl.meas:]); SPEC section 3's filter starts.
 

@@ -21,14 +21,14 @@ INIT_ZERO = 1
 INIT_CODES = {"bumpless": INIT_BUMPLESS, "zero": INIT_ZERO}
 
 
-@njit
+@njit(nrt=False)
 def filter_output(n, y, yo, B, Bo, xbar, xo, out, oo):
     """v = y + B xbar, eq. (21) (A, B diagonal, stored as vectors at offsets)."""
     for i in range(n):
         out[oo + i] = y[yo + i] + B[Bo + i] * xbar[xo + i]
 
 
-@njit
+@njit(nrt=False)
 def filter_derivative(n, y, yo, A, Ao, B, Bo, xbar, xo, out, oo):
     """y' = -A y - A B xbar, eq. (20)."""
     for i in range(n):
@@ -36,7 +36,7 @@ def filter_derivative(n, y, yo, A, Ao, B, Bo, xbar, xo, out, oo):
         out[oo + i] = -a * y[yo + i] - a * B[Bo + i] * xbar[xo + i]
 
 
-@njit
+@njit(nrt=False)
 def filter_initial_state(n, init, B, Bo, xbar0, xo, out, oo):
     """y(0) for ``init`` = INIT_BUMPLESS (v(0) = 0) or INIT_ZERO (y(0) = 0)."""
     for i in range(n):

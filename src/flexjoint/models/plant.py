@@ -119,7 +119,7 @@ class FlexibleJointPlant:
         return plant_energy(self.kernel(), x)
 
 
-@njit
+@njit(nrt=False)
 def plant_rhs(pp, x, dx, do, w, wl):
     """Right-hand side of eqs. (1)-(3) with w = -tau_d (22); writes dx[do:do + 4n].
 

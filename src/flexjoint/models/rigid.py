@@ -31,7 +31,7 @@ TWO_LINK = 0
 TWO_LINK_NTRIG = 4
 
 
-@njit
+@njit(nrt=False)
 def two_link_trig(q, qo, tr, to):
     """cos q1, cos q2, sin q2, cos(q1 + q2) -> tr[to:to + 4]."""
     tr[to] = math.cos(q[qo])
@@ -40,7 +40,7 @@ def two_link_trig(q, qo, tr, to):
     tr[to + 3] = math.cos(q[qo] + q[qo + 1])
 
 
-@njit
+@njit(nrt=False)
 def two_link_M(P, po, tr, to, M, mo):
     """Inertia matrix M(q) of section 6 (row-major 2 x 2 at M[mo:])."""
     c2 = tr[to + 1]
@@ -50,7 +50,7 @@ def two_link_M(P, po, tr, to, M, mo):
     M[mo + 3] = P[po + 1]
 
 
-@njit
+@njit(nrt=False)
 def two_link_Cv(P, po, tr, to, qd, qdo, v, vo, out, oo):
     """Centripetal-Coriolis term C(q, q') v of section 6."""
     s2 = tr[to + 2]
@@ -63,7 +63,7 @@ def two_link_Cv(P, po, tr, to, qd, qdo, v, vo, out, oo):
     out[oo + 1] = p3 * qd0 * s2 * v0
 
 
-@njit
+@njit(nrt=False)
 def two_link_C(P, po, tr, to, qd, qdo, C, co):
     """Centripetal-Coriolis matrix C(q, q') of section 6 (row-major)."""
     s2 = tr[to + 2]
@@ -74,7 +74,7 @@ def two_link_C(P, po, tr, to, qd, qdo, C, co):
     C[co + 3] = 0.0
 
 
-@njit
+@njit(nrt=False)
 def two_link_G(P, po, mc, mco, tr, to, out, oo):
     """Gravity vector G(q); SPEC section 1 (the seed's G is garbled)."""
     g = mc[mco]
@@ -83,7 +83,7 @@ def two_link_G(P, po, mc, mco, tr, to, out, oo):
     out[oo + 1] = P[po + 4] * g * c12
 
 
-@njit
+@njit(nrt=False)
 def two_link_Y(mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo):
     """Regressor of eqs. (31)-(32): Y(q, q', beta, alpha) P = M alpha + C(q, q') beta + G.
 
@@ -114,7 +114,7 @@ def two_link_Y(mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo):
     Y[yo + 9] = g12
 
 
-@njit
+@njit(nrt=False)
 def two_link_potential(P, po, mc, mco, q, qo):
     """Gravity potential U(q) with G = dU/dq (used by the energy test and docs)."""
     g = mc[mco]
@@ -125,7 +125,7 @@ def two_link_potential(P, po, mc, mco, q, qo):
 # Dispatchers: one branch per robot kind.  An unknown kind is refused when
 # the model is built (models/two_link.py), so the kernels need no error path.
 # --------------------------------------------------------------------------
-@njit
+@njit(nrt=False)
 def rigid_trig(kind, q, qo, tr, to):
     """The configuration's transcendental terms of robot ``kind`` -> tr[to:] (once per evaluation)."""
     if kind == TWO_LINK:
@@ -137,42 +137,42 @@ def trig_size(kind: int, n: int) -> int:
     return {TWO_LINK: TWO_LINK_NTRIG}[kind]
 
 
-@njit
+@njit(nrt=False)
 def rigid_M(kind, P, po, tr, to, M, mo):
     """M(q) of robot ``kind`` (Property 1: symmetric positive definite)."""
     if kind == TWO_LINK:
         two_link_M(P, po, tr, to, M, mo)
 
 
-@njit
+@njit(nrt=False)
 def rigid_Cv(kind, P, po, tr, to, qd, qdo, v, vo, out, oo):
     """C(q, q') v of robot ``kind``."""
     if kind == TWO_LINK:
         two_link_Cv(P, po, tr, to, qd, qdo, v, vo, out, oo)
 
 
-@njit
+@njit(nrt=False)
 def rigid_C(kind, P, po, tr, to, qd, qdo, C, co):
     """C(q, q') of robot ``kind`` (Property 2: M' - 2C skew-symmetric)."""
     if kind == TWO_LINK:
         two_link_C(P, po, tr, to, qd, qdo, C, co)
 
 
-@njit
+@njit(nrt=False)
 def rigid_G(kind, P, po, mc, mco, tr, to, out, oo):
     """G(q) of robot ``kind``."""
     if kind == TWO_LINK:
         two_link_G(P, po, mc, mco, tr, to, out, oo)
 
 
-@njit
+@njit(nrt=False)
 def rigid_Y(kind, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo):
     """Regressor Y(q, q', beta, alpha) of robot ``kind`` (Property 3, eq. (31))."""
     if kind == TWO_LINK:
         two_link_Y(mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo)
 
 
-@njit
+@njit(nrt=False)
 def rigid_potential(kind, P, po, mc, mco, q, qo):
     """Gravity potential of robot ``kind``."""
     if kind == TWO_LINK:

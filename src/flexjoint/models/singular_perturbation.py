@@ -11,7 +11,7 @@ from .._jit import njit
 from .._linalg import solve_spd
 
 
-@njit
+@njit(nrt=False)
 def h0_kernel(n, w, Mo, MJo, J, Jo, us, uso, CqG, co, out, oo, w1o, w2o, Lo):
     """Desired elastic torque on the slow manifold, eq. (13) with mu = 0 (SPEC section 2).
 

@@ -73,7 +73,7 @@ class Disturbance:
         return bounds, levels, np.concatenate(self.sine_arrays())
 
 
-@njit
+@njit(nrt=False)
 def disturbance_eval(levels, seg, dp, t, out, oo):
     """tau_d(t) on segment ``seg``: that segment's constant level plus the sine (dp = [a | omega | phase])."""
     n = levels.shape[1]

@@ -23,7 +23,7 @@ STATUS_OK = 0
 STATUS_DIVERGED = 1
 
 
-@njit
+@njit(nrt=False)
 def load_measurement(full_state, n, x, w, wl):
     """What the law may read: q, theta always; q', theta' only for a full-state law (else NaN)."""
     for i in range(2 * n):
@@ -32,7 +32,7 @@ def load_measurement(full_state, n, x, w, wl):
         w[wl.meas + i] = x[i] if full_state == 1 else math.nan
 
 
-@njit
+@njit(nrt=False)
 def closed_loop_rhs(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, wl):
     """d/dt of (plant state, controller state) at time t on disturbance segment ``seg`` -> dx[do:]."""
     n = int(pp[1])
@@ -43,7 +43,7 @@ def closed_loop_rhs(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, wl):
     plant_rhs(pp, x, dx, do, w, wl)
 
 
-@njit
+@njit(nrt=False)
 def _record(r, t, x, sig, w, wl, n, T_out, X_out, U_out, S_out, TAU_out, QD_out):
     T_out[r] = t
     for i in range(x.shape[0]):

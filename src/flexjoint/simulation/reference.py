@@ -14,7 +14,7 @@ REF_QUINTIC = 1
 REF_SPLINE = 2
 
 
-@njit
+@njit(nrt=False)
 def reference_eval(rp, t, out, oo):
     """q_d, q_d', q_d'' at t -> out[oo:oo+n], out[oo+n:oo+2n], out[oo+2n:oo+3n].
 
@@ -30,7 +30,7 @@ def reference_eval(rp, t, out, oo):
         _spline(rp, t, out, oo)
 
 
-@njit
+@njit(nrt=False)
 def _sines(rp, t, out, oo):
     """rp = [0, n, m | amp (n m) | omega (n m) | phase (n m) | offset (n)]."""
     n = int(rp[1])
@@ -58,7 +58,7 @@ def _sines(rp, t, out, oo):
         out[oo + 2 * n + i] = a2
 
 
-@njit
+@njit(nrt=False)
 def _quintic(rp, t, out, oo):
     """rp = [1, n, t0, t1 | q0 (n) | q1 (n)]: rest-to-rest minimum-jerk move, held outside [t0, t1]."""
     n = int(rp[1])
@@ -79,7 +79,7 @@ def _quintic(rp, t, out, oo):
         out[oo + 2 * n + i] = dq * s2
 
 
-@njit
+@njit(nrt=False)
 def _spline(rp, t, out, oo):
     """rp = [2, n, nk | knots (nk) | coefficients ((nk - 1) x 4 x n)]: q = sum_p c_p (t - t_k)^p.
 

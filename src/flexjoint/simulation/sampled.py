@@ -73,7 +73,7 @@ class Actuators:
         return np.concatenate([tl, rl])
 
 
-@njit
+@njit(nrt=False)
 def quantize(x, step):
     """Encoder quantisation to ``step`` (0: none)."""
     if step <= 0.0:
@@ -81,7 +81,7 @@ def quantize(x, step):
     return step * math.floor(x / step + 0.5)
 
 
-@njit
+@njit(nrt=False)
 def measure(full_state, n, x, sens, noise_row, Ts, prev, w, wl):
     """Sensor model -> w[wl.meas:]; ``prev`` (4n) holds the previous measured angles and velocities.
 
@@ -106,7 +106,7 @@ def measure(full_state, n, x, sens, noise_row, Ts, prev, w, wl):
         prev[2 * n + i] = v
 
 
-@njit
+@njit(nrt=False)
 def discrete_update(lp, xc, dxc, sig, Ts):
     """xc <- xc over one sample: exact ZOH for the filters (20), forward Euler for the rest."""
     ll = law_layout(lp)
