@@ -69,13 +69,24 @@ def rk4_run(PPs, lp, rp, bounds, steps, levels, dp, x0, record_every, blowup,
     n = int(PPs[0, 1])
     n_par = int(lp[4])
     wl = work_layout(n, n_par)
-    w = np.zeros(wl.size)
     nx = x0.shape[0]
     nsig = S_out.shape[1]
+    w = np.zeros(wl.size)
     x = x0.copy()
     xt = np.empty(nx)
     kk = np.empty(4 * nx)
     sig = np.empty(2 * nsig)          # stage 0 writes the recorded signals at 0, stages 1-3 at nsig
+    return rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
+                    T_out, X_out, U_out, S_out, TAU_out, QD_out, w, wl, xt, kk, sig)
+
+
+@njit(nrt=False)
+def rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
+             T_out, X_out, U_out, S_out, TAU_out, QD_out, w, wl, xt, kk, sig):
+    """The RK4 loop of :func:`rk4_run` on preallocated work arrays (no reference counting inside)."""
+    n = int(PPs[0, 1])
+    nx = x.shape[0]
+    nsig = S_out.shape[1]
     k = 0
     r = 0
     nseg = steps.shape[0]
