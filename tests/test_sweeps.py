@@ -137,3 +137,20 @@ def test_cli_sweep_and_plot(sweep_file, tmp_path):
     p = subprocess.run([sys.executable, "-m", "flexjoint", "plot", str(out), "--metric", "nope"],
                        capture_output=True, text=True, env=env, timeout=300)
     assert p.returncode == 2 and "plot.metric: no column 'nope'" in p.stderr
+
+
+def test_cli_grid_option(tmp_path):
+    env = dict(os.environ, MPLBACKEND="Agg")
+    base = tmp_path / "b.toml"
+    base.write_text('base = "paper"\n[set]\n"simulation.T" = 0.3\n"simulation.dt" = 2e-4\n')
+    out = tmp_path / "g.parquet"
+    p = subprocess.run([sys.executable, "-m", "flexjoint", "sweep", str(base), "--grid", "plant.stiffness=[3000, 10000]",
+                        "--controllers", "ra-oftc,rac", "--out", str(out), "--quiet"],
+                       capture_output=True, text=True, env=env, timeout=600)
+    assert p.returncode == 0, p.stderr
+    df = pd.read_parquet(out)
+    assert len(df) == 4 and set(df["param:plant.stiffness"]) == {3000, 10000}
+    p = subprocess.run([sys.executable, "-m", "flexjoint", "sweep", str(base), "--grid", "plant.stiffness=abc",
+                        "--out", str(tmp_path / "x.parquet")], capture_output=True, text=True, env=env, timeout=300)
+    assert p.returncode == 2 and "--grid plant.stiffness: values must be a non-empty TOML list" in p.stderr
+    assert not (tmp_path / "x.parquet").exists()

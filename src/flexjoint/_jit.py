@@ -40,6 +40,8 @@ CACHE_DIR = str(cache_dir())
 def njit(fn=None, *, inline: bool = False, parallel: bool = False, nrt: bool = True):
     """numba.njit(cache=True) into :data:`CACHE_DIR` (the setting is restored afterwards).
 
+    ``nrt=False`` compiles without numba's runtime (no reference counting): for the hot
+    kernels, which never allocate.
     ``inline=True`` inlines at numba-IR level (``inline='always'``); the
     default leaves inlining to LLVM, which measured as fast and compiles in a
     third of the time.  ``parallel=True`` for the batch kernels (prange).
@@ -51,7 +53,13 @@ def njit(fn=None, *, inline: bool = False, parallel: bool = False, nrt: bool = T
     try:
         opts = dict(cache=True, inline="always" if inline else "never", parallel=parallel, error_model="numpy")
         if not nrt:
-            opts["_nrt"] = False
+            # numba's (private) switch to compile without the NRT: no reference counting on array
+            # arguments, which cost about half of a right-hand side.  Only for kernels that never
+            # allocate.  Should a numba release drop the switch, fall back to the ordinary compile.
+            try:
+                return numba.njit(_nrt=False, **opts)(fn)
+            except (TypeError, KeyError):
+                pass
         return numba.njit(**opts)(fn)
     finally:
         numba.config.CACHE_DIR = old

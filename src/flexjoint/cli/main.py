@@ -155,19 +155,25 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
-def _overrides(data: dict, sets) -> dict:
+def _key_value(item: str, flag: str, form: str):
+    """KEY=VALUE with VALUE read as TOML; (key, value, parsed?)."""
     import tomllib
 
-    from ..scenarios.schema import ScenarioError, set_path
+    from ..scenarios.schema import ScenarioError
+    if "=" not in item:
+        raise ScenarioError(f"{flag}: expected {form}, got {item!r}")
+    key, val = item.split("=", 1)
+    try:
+        return key.strip(), tomllib.loads(f"v = {val}")["v"], True
+    except tomllib.TOMLDecodeError:
+        return key.strip(), val, False
+
+
+def _overrides(data: dict, sets) -> dict:
+    from ..scenarios.schema import set_path
     for item in sets:
-        if "=" not in item:
-            raise ScenarioError(f"--set: expected KEY=VALUE, got {item!r}")
-        key, val = item.split("=", 1)
-        try:
-            v = tomllib.loads(f"v = {val}")["v"]
-        except tomllib.TOMLDecodeError:
-            v = val
-        data = set_path(data, key.strip(), v)
+        key, v, _ = _key_value(item, "--set", "KEY=VALUE")
+        data = set_path(data, key, v)
     return data
 
 
@@ -199,22 +205,14 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    import tomllib
-
     from ..scenarios.schema import ScenarioError
     from ..studies.sweep import load_sweep, run_sweep
     spec = load_sweep(args.sweep)
     for g in args.grid:
-        if "=" not in g:
-            raise ScenarioError(f"--grid: expected KEY=[V1,V2,...], got {g!r}")
-        k, v = g.split("=", 1)
-        try:
-            vals = tomllib.loads(f"v = {v}")["v"]
-        except tomllib.TOMLDecodeError:
-            raise ScenarioError(f"--grid {k}: values must be a TOML list like [1, 2, 3], got {v!r}") from None
-        if not isinstance(vals, list) or not vals:
-            raise ScenarioError(f"--grid {k}: values must be a non-empty list, got {v!r}")
-        spec.grid[k.strip()] = vals
+        k, vals, parsed = _key_value(g, "--grid", "KEY=[V1,V2,...]")
+        if not parsed or not isinstance(vals, list) or not vals:
+            raise ScenarioError(f"--grid {k}: values must be a non-empty TOML list like [1, 2, 3], got {vals!r}")
+        spec.grid[k] = vals
     if args.controllers:
         spec.controllers = [c.strip() for c in args.controllers.split(",")]
         for c in spec.controllers:
