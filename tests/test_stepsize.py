@@ -56,11 +56,11 @@ def test_user_dt_beyond_the_boundary_is_refused(ref, dist, k):
 @pytest.mark.parametrize("k, dt_ref", [(1e4, 1e-5), (1e5, 5e-6)])
 def test_auto_dt_meets_the_accuracy_target(ref, dist, k, dt_ref):
     plant = FlexibleJointPlant(two_link(), K=k)
-    fine = simulate(plant, RAOFTC(), ref, dist, T=1.2, dt=dt_ref, record_every=20)
+    fine = simulate(plant, RAOFTC(), ref, dist, T=1.2, dt=dt_ref, record_every=2)
     auto = simulate(plant, RAOFTC(), ref, dist, T=1.2)
     assert auto.settings["simulation"]["dt"] == pytest.approx(choose_dt(plant, RAOFTC(), ref, dist, T=1.2).dt)
-    q = np.column_stack([np.interp(fine.t, auto.t, auto.q[:, i]) for i in range(2)])
-    err = np.max(np.abs(q - fine.q))
+    from scipy.interpolate import CubicSpline
+    err = np.max(np.abs(auto.q - CubicSpline(fine.t, fine.q, axis=0)(auto.t)))   # at the run's own times
     assert err < 1e-6
     # and it is not absurdly small: fewer steps than the fine reference by an order of magnitude
     assert auto.settings["simulation"]["steps"] * 10 < fine.settings["simulation"]["steps"]

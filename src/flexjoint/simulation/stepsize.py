@@ -6,14 +6,14 @@
    stable step is rho(arg lambda) / |lambda|, where rho(phi) is the radius of
    RK4's stability region |R(z)| <= 1, R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24,
    along the ray of angle phi.  dt_stable is the smallest over all lambda.
-3. Accuracy: RK4's error scales with (h |lambda_max|)^4 while h |lambda_max|
-   is small, and leaves that regime near h |lambda_max| = 0.3-0.5.  We cap
-   z = h |lambda_max| at z_acc(rtol) = 0.2 (rtol / 1e-6)^(1/4), clipped to
-   [0.02, 1].  Calibrated on the section-6 loop (docs/performance.md): at
-   K = 1e4, RA-OFTC, |lambda_max| = 1003 rad/s, the measured max |q - q_ref|
-   is 1.8e-10 rad at z = 0.1, 2.9e-9 at 0.2, 1.9e-6 at 0.3, 5.3e-6 at 0.5 and
-   2.3e-5 at 1.0 (the error jumps between 0.2 and 0.3, where the filter
-   transient h A leaves the asymptotic regime).
+3. Accuracy: RK4's error scales with (h |lambda_max|)^4.  We cap
+   z = h |lambda_max| at z_acc(rtol) = 0.5 (rtol / 1e-6)^(1/4), clipped to
+   [0.02, 1].  Calibrated on the section-6 loop (docs/performance.md), with
+   the error measured at the run's own output times against a run at
+   dt = 1e-5: at K = 1e4, RA-OFTC (|lambda_max| = 1003 rad/s) errs by
+   2.9e-9 rad at z = 0.2, 1.2e-7 at z = 0.5 and 2.0e-6 at z = 1.0; RAC by
+   2.7e-8 at z = 0.4 and 3.2e-7 at z = 0.8; at K = 1e5, RA-OFTC by 8.5e-7
+   at z = 1.7.
 4. dt = min(safety * dt_stable, z_acc / |lambda_max|, dt_max).
 
 The Jacobian at the start is a heuristic: the loop's eigenvalues move with the
@@ -110,7 +110,7 @@ def choose_dt(plant, controller, reference, disturbance=None, *, T: float = 3.0,
             dt_stab, fastest = h, complex(l)
     dt_acc = dt_max
     if stable_dirs.size:
-        z_acc = float(np.clip(0.2 * (rtol / 1e-6) ** 0.25, 0.02, 1.0))
+        z_acc = float(np.clip(0.5 * (rtol / 1e-6) ** 0.25, 0.02, 1.0))
         dt_acc = min(dt_max, z_acc / float(np.max(np.abs(stable_dirs))))
     dt = min(safety * dt_stab, dt_acc, dt_max)
     return StepChoice(dt=float(dt), dt_stable=float(dt_stab), dt_accuracy=float(dt_acc), fastest=fastest,

@@ -19,9 +19,10 @@ FILTER_KEYS = "controller.gains.A1|controller.gains.B1|controller.gains.A2|contr
 
 
 def _paper():
-    d = packaged_data("paper")
-    d["simulation"].pop("dt", None)          # studies use the automatic step
-    return d
+    """The packaged paper scenario, at its dt = 1e-4 (the initial torque spike is about 2 ms wide, so
+    coarser recording would under-read the peak torque; 1e-4 is within the RK4 stability step of every
+    study point that does not diverge)."""
+    return packaged_data("paper")
 
 
 def spec_stiffness():

@@ -46,7 +46,6 @@ def evaluate_point(data, T: float = 3.0) -> dict:
 def run_conservatism(out: Path, progress=print):
     import pandas as pd
     base = packaged_data("paper")
-    base["simulation"].pop("dt", None)
     rows = []
     for name, (kx, vx, ky, vy) in PAIRS.items():
         for x, y in itertools.product(vx, vy):
