@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from flexjoint import DivergenceError, FlexibleJointPlant, simulate, two_link
+from flexjoint import FlexibleJointPlant, simulate, two_link
 from flexjoint._layout import work_layout
 from flexjoint.scenarios.schema import ScenarioError, build, load, packaged_data, set_path
 from flexjoint.simulation.sampled import Actuators, Sampled, Sensors, measure

@@ -311,7 +311,6 @@ def _cmd_tune(args) -> int:
     tuned = build(res.data, "tuned")
     rows = []
     for label, s_ in (("before", sc), ("after", tuned)):
-        m = s_.model.simulation
         r = simulate(s_.plant, s_.controller, s_.reference, s_.disturbance, **s_.simulate_kwargs())
         rows.append((label, table1_metrics(r, s_.reference.peak_amplitude(), s_.metric_settings())))
     keys = list(rows[0][1])

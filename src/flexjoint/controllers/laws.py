@@ -17,7 +17,6 @@ reference at wl.ref (q_d, q_d', q_d''); u is written to wl.u.
 """
 from __future__ import annotations
 
-import numpy as np
 
 from .._jit import njit
 from .._layout import LAW_L1, LAW_LAM_C, LAW_M1, LAW_SIGMA, law_layout

@@ -70,7 +70,7 @@ class _LawSpec:
         self._common(n, n_par)
 
     def _common(self, n, n_par):
-        p = f"controller.gains"
+        p = "controller.gains"
         d = {}
         d["Lam"] = _vec(f"{p}.Lambda", self.Lambda, n)
         d["Ks"] = _vec(f"{p}.Ks", self.Ks, n)

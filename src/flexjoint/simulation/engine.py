@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from .._jit import njit
-from .._layout import law_layout, plant_layout, work_layout
+from .._layout import work_layout
 from ..controllers.laws import N_SIGNALS, law_eval, law_initial_state, state_size
 from ..models.plant import plant_rhs
 from .disturbance import disturbance_eval

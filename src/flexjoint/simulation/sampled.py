@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._jit import njit
-from .._layout import law_layout, plant_layout, work_layout
+from .._layout import law_layout, work_layout
 from ..controllers.laws import H0DOT_FILTER, RAOFTC, law_eval
 from ..models.plant import plant_rhs
 from .disturbance import disturbance_eval

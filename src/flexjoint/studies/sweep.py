@@ -140,7 +140,7 @@ def _run_chunk(points, base_dir, dt_override=None):
     """Run points that share a grid; returns a list of row dicts.  Importable by dask workers."""
     from ..simulation.batch import BatchRun, run_batch
     from ..simulation.stepsize import choose_dt
-    rows, runs, meta = [], [], []
+    rows, runs = [], []
     for p in points:
         row = {"run_id": p["run_id"], **{f"param:{k}": (v if isinstance(v, (int, float, str, bool)) else
                                                            json.dumps(v)) for k, v in p["params"].items()}}
