@@ -217,9 +217,11 @@ def law_eval(lp, xc, xco, dxc, dxo, sig, so, w, wl):
             dxc[o + j] = (w[wl.f + j] * ns * ns - lp[ll.a + j] * xc[dh + j]) / lp[ll.Gamma_d + j]  # (37) / (68)
 
 
-@njit(nrt=False)
 def law_initial_state(lp, xc, dxc, sig, w, wl):
     """Controller state at the first measurement (in w[wl.meas:]); SPEC section 3's filter starts.
+
+    Plain Python around the compiled law_eval and filter kernels: it runs once per
+    run, and compiling it would optimise the whole law a second time.
 
     y1 from e(0); P_hat(0), d_hat(0) from the parameters; then eta(0) (which does
     not depend on y2) is evaluated and y2 set from it (RAC: from h0(0)).

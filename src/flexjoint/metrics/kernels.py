@@ -23,7 +23,7 @@ REASONS = {NOT_MET_OUTSIDE: "|e| outside the band at the end of the window",
            NOT_MET_NO_END: "the disturbance does not end before the run does"}
 
 
-@njit
+@njit(nrt=False)
 def settle_time(t, e, band, lo, hi, open_hi):
     """First time in [lo, hi] (or [lo, hi)) after which |e| <= band holds up to hi."""
     first = -1
@@ -50,7 +50,7 @@ def settle_time(t, e, band, lo, hi, open_hi):
     return t[last_out + 1], OK
 
 
-@njit
+@njit(nrt=False)
 def adjusting_time(t, e, band, t_on):
     """First time after which |e| stays within the band until the disturbance starts (t < t_on)."""
     if t_on > t[t.shape[0] - 1]:
@@ -58,7 +58,7 @@ def adjusting_time(t, e, band, t_on):
     return settle_time(t, e, band, t[0], t_on, True)
 
 
-@njit
+@njit(nrt=False)
 def overshoot(t, e, band, t_on):
     """max |e| after e's first zero crossing and before the adjusting time; 0 if no crossing."""
     ta, code = adjusting_time(t, e, band, t_on)
@@ -81,7 +81,7 @@ def overshoot(t, e, band, t_on):
     return m, OK
 
 
-@njit
+@njit(nrt=False)
 def recovery_time(t, e, band, t_off):
     """Time from the end of the disturbance until |e| is back in the band for good."""
     if t_off >= t[t.shape[0] - 1]:
@@ -92,7 +92,7 @@ def recovery_time(t, e, band, t_off):
     return ts - t_off, OK
 
 
-@njit
+@njit(nrt=False)
 def max_deviation(t, e, band, t_on, t_off):
     """max |e| from the start of the disturbance to the end of the recovery (or of the run)."""
     tr, code = recovery_time(t, e, band, t_off)
@@ -106,7 +106,7 @@ def max_deviation(t, e, band, t_on, t_off):
     return m, OK
 
 
-@njit
+@njit(nrt=False)
 def max_abs(x):
     m = 0.0
     for k in range(x.shape[0]):
@@ -114,7 +114,7 @@ def max_abs(x):
     return m
 
 
-@njit
+@njit(nrt=False)
 def rms_trapz(t, sq):
     """sqrt(integral sq dt / T) by the trapezoid rule (sq = |e|^2 or ||e||^2 samples)."""
     acc = 0.0
@@ -171,7 +171,7 @@ def _rms_tab(t, e, sample):
     return _rms_tab_all(t, e.copy().reshape((e.shape[0], 1)), sample)
 
 
-@njit
+@njit(nrt=False)
 def _rms_tab_all(t, E, sample):
     t0 = t[0]
     tN = t[t.shape[0] - 1]

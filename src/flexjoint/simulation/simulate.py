@@ -5,7 +5,8 @@ import numpy as np
 
 from ..controllers.laws import SIGNALS
 from .disturbance import Disturbance
-from .engine import STATUS_OK, allocate_outputs, initial_controller_state, n_records, rk4_run, time_grid
+from .._layout import work_layout
+from .engine import STATUS_OK, allocate_outputs, initial_controller_state, n_records, rk4_core, time_grid
 from .result import DivergenceError, SimResult, state_names
 
 #: Any state beyond this magnitude counts as a blow-up (rad, rad/s, Nm estimates).
@@ -94,8 +95,11 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     nx = x0_full.size
     T_out, X_out, U_out, S_out, TAU_out, QD_out = allocate_outputs(R, nx, n)
     if sampled is None:
-        status, k, idx, r = rk4_run(PPs, lp, rp, bounds, steps, levels, dp, x0_full, int(record_every),
-                                    float(blowup), T_out, X_out, U_out, S_out, TAU_out, QD_out)
+        wl = work_layout(n, n_par)            # work arrays from Python: rk4_core runs without the NRT
+        status, k, idx, r = rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x0_full.copy(), int(record_every),
+                                     float(blowup), T_out, X_out, U_out, S_out, TAU_out, QD_out,
+                                     np.zeros(wl.size), wl, np.empty(x0_full.size), np.empty(4 * x0_full.size),
+                                     np.empty(2 * S_out.shape[1]))
     else:
         from .sampled import noise_samples, sampled_run
         every = sampled.check(float(dt), bounds)
