@@ -4,7 +4,8 @@ The kernels take one flat float64 array per object (plant parameters, law
 parameters, work space, state) and named integer offsets into it.  Reading an
 array out of a tuple inside a numba kernel costs a reference-count round trip
 per access, which dominated the arithmetic (measured: 330 ns against 53 ns
-per plant right-hand side); flat arrays with offsets cost nothing.
+per plant right-hand side); flat arrays with offsets cost nothing.  When the
+dimensions are compile-time constants (see WorkLayout), so are the offsets.
 """
 from __future__ import annotations
 
@@ -32,10 +33,13 @@ class PlantLayout(NamedTuple):
 @njit(nrt=False)
 def plant_layout(pp):
     """Offsets of the packed plant: [kind, n, n_par, n_mc | P | mc | J | K | D | bv | Fc | vc]."""
+    return plant_layout_dims(pp, int(pp[1]), int(pp[2]), int(pp[3]))
+
+
+@njit(nrt=False)
+def plant_layout_dims(pp, n, n_par, n_mc):
+    """plant_layout with the dimensions given (from a work layout, so that they can be compile-time constants)."""
     kind = int(pp[0])
-    n = int(pp[1])
-    n_par = int(pp[2])
-    n_mc = int(pp[3])
     P = 4
     mc = P + n_par
     J = mc + n_mc
@@ -96,9 +100,12 @@ LAW_BLOCKS = ("mc", "J", "K", "Lam", "Ks", "Gamma", "Gamma_d", "a", "A1", "B1", 
 @njit(nrt=False)
 def law_layout(lp):
     """Offsets of the packed law: header (16 slots), then the blocks of LAW_BLOCKS in order."""
-    n = int(lp[3])
-    n_par = int(lp[4])
-    n_mc = int(lp[5])
+    return law_layout_dims(lp, int(lp[3]), int(lp[4]), int(lp[5]))
+
+
+@njit(nrt=False)
+def law_layout_dims(lp, n, n_par, n_mc):
+    """law_layout with the dimensions given (from a work layout, so that they can be compile-time constants)."""
     mc = 16
     J = mc + n_mc
     K = J + n
@@ -130,8 +137,18 @@ def law_block_sizes(n: int, n_par: int, n_mc: int) -> dict:
 
 
 class WorkLayout(NamedTuple):
-    """Work space: plant part (depends on n) then law part."""
+    """Work space: the robot's dimensions, then the plant part (depends on n), then the law part.
 
+    The dimensions travel with the layout.  The compiled loops build it from
+    the robot kind's constants (engine.rk4_core), so that LLVM sees every
+    dimension and offset as a constant: it unrolls the n-loops and keeps the
+    values in registers.  Called from Python, the same kernels run with
+    run-time dimensions.
+    """
+
+    n: int        # joints
+    n_par: int    # identifiable parameters
+    n_mc: int     # model constants (g)
     u: int        # control torque (n)
     tau_d: int    # disturbance torque (n)
     meas: int     # measurement handed to the law: q, theta, q', theta' (4n; velocities NaN for output feedback)
@@ -164,7 +181,8 @@ class WorkLayout(NamedTuple):
 
 
 @njit(nrt=False)
-def work_layout(n, n_par):
+def work_layout(n, n_par, n_mc):
+    """Offsets of the work space of a robot with n joints, n_par parameters and n_mc model constants."""
     u = 0
     tau_d = u + n
     meas = tau_d + n
@@ -193,5 +211,5 @@ def work_layout(n, n_par):
     f = w2 + n
     tp = f + 3
     tl = tp + 4 * n
-    return WorkLayout(u, tau_d, meas, ref, M, L, pa, pb, pc, pd, Mh, Mx, MJ, Y, de, qdh, qr_d, qr_dd, alpha, Cqr,
+    return WorkLayout(n, n_par, n_mc, u, tau_d, meas, ref, M, L, pa, pb, pc, pd, Mh, Mx, MJ, Y, de, qdh, qr_d, qr_dd, alpha, Cqr,
                       Gh, CqG, deta, w1, w2, f, tp, tl, tl + 4 * n)

@@ -28,7 +28,7 @@ class Controller:
         self.n = plant.n
         self.n_par = int(self.kernel[4])
         self.full_state = bool(self.kernel[1])
-        self._wl = work_layout(self.n, self.n_par)
+        self._wl = work_layout(self.n, self.n_par, int(self.kernel[5]))
         self._w = np.zeros(self._wl.size)
         self.state = np.zeros(state_size(self.n, self.n_par))
         self.signals: dict = {}

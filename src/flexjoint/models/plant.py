@@ -15,9 +15,9 @@ import math
 import numpy as np
 
 from .._jit import njit
-from .._layout import plant_layout, work_layout
+from .._layout import plant_layout, plant_layout_dims, work_layout
 from .._linalg import solve_spd
-from .rigid import rigid_Cv, rigid_G, rigid_M, rigid_potential, rigid_trig
+from .rigid import TWO_LINK_N, TWO_LINK_NMC, TWO_LINK_NPAR, rigid_Cv, rigid_G, rigid_M, rigid_potential, rigid_trig
 from .two_link import RigidModel
 
 
@@ -92,7 +92,7 @@ class FlexibleJointPlant:
     def rhs(self, x, u, tau_d=None) -> np.ndarray:
         """dx/dt for one state (Python convenience around :func:`plant_rhs`)."""
         n = self.n
-        wl = work_layout(n, self.rigid.n_par)
+        wl = work_layout(n, self.rigid.n_par, len(self.rigid.mc))
         w = np.zeros(wl.size)
         w[wl.u:wl.u + n] = u
         if tau_d is not None:
@@ -121,14 +121,26 @@ class FlexibleJointPlant:
 
 @njit(nrt=False)
 def plant_rhs(pp, x, dx, do, w, wl):
+    """Right-hand side of eqs. (1)-(3) and (22) -> dx[do:do + 4n]; dispatches to :func:`plant_kernel`."""
+    if wl.n == TWO_LINK_N and wl.n_par == TWO_LINK_NPAR and wl.n_mc == TWO_LINK_NMC:
+        plant_kernel(pp, x, dx, do, w, TWO_LINK_N, TWO_LINK_NPAR, TWO_LINK_NMC)
+    else:
+        for i in range(4 * wl.n):
+            dx[do + i] = math.nan         # no compiled plant for these dimensions (refused in Python first)
+
+
+@njit(nrt=False)
+def plant_kernel(pp, x, dx, do, w, n_, n_par_, n_mc_):
     """Right-hand side of eqs. (1)-(3) with w = -tau_d (22); writes dx[do:do + 4n].
 
     q'' = M^-1 (Z + tau_d - C q' - G),  theta'' = J^-1 (u - Z - f),  Z = K (theta - q).
     Realism options (0 by default, so the printed model is unchanged): joint
     damping adds D (theta' - q') to Z; motor friction f = b_v theta' + F_c tanh(theta' / v_c).
     x = (q, theta, q', theta') at offset 0; u and tau_d are read from the work space w.
+    Compiled for the dimensions given (literal constants from :func:`plant_rhs` and the engine).
     """
-    pl = plant_layout(pp)
+    wl = work_layout(n_, n_par_, n_mc_)
+    pl = plant_layout_dims(pp, n_, n_par_, n_mc_)
     n = pl.n
     rigid_trig(pl.kind, x, 0, w, wl.tp)                                    # cos, sin of q
     rigid_M(pl.kind, pp, pl.P, w, wl.tp, w, wl.M)                          # M(q)
@@ -138,7 +150,9 @@ def plant_rhs(pp, x, dx, do, w, wl):
         thd = x[3 * n + i]
         Z = pp[pl.K + i] * (x[n + i] - x[i])                               # eq. (3)
         Z += pp[pl.D + i] * (thd - x[2 * n + i])                           # joint damping (option)
-        fric = pp[pl.bv + i] * thd + pp[pl.Fc + i] * math.tanh(thd / pp[pl.vc + i])   # motor friction (option)
+        fric = pp[pl.bv + i] * thd                                         # motor friction (option)
+        if pp[pl.Fc + i] != 0.0:
+            fric += pp[pl.Fc + i] * math.tanh(thd / pp[pl.vc + i])
         w[wl.pc + i] = Z + w[wl.tau_d + i] - w[wl.pa + i] - w[wl.pb + i]    # eq. (22), w = -tau_d
         dx[do + i] = x[2 * n + i]
         dx[do + n + i] = thd

@@ -14,13 +14,15 @@ import numpy as np
 
 from .._jit import njit
 from .._layout import work_layout
-from ..controllers.laws import N_SIGNALS, law_eval, law_initial_state, state_size
-from ..models.plant import plant_rhs
+from ..controllers.laws import N_SIGNALS, law_initial_state, law_kernel, state_size
+from ..models.plant import plant_kernel
+from ..models.rigid import TWO_LINK, TWO_LINK_N, TWO_LINK_NMC, TWO_LINK_NPAR
 from .disturbance import disturbance_eval
 from .reference import reference_eval
 
 STATUS_OK = 0
 STATUS_DIVERGED = 1
+STATUS_UNKNOWN_MODEL = 2
 
 
 @njit(nrt=False)
@@ -34,13 +36,28 @@ def load_measurement(full_state, n, x, w, wl):
 
 @njit(nrt=False)
 def closed_loop_rhs(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, wl):
-    """d/dt of (plant state, controller state) at time t on disturbance segment ``seg`` -> dx[do:]."""
-    n = int(pp[1])
+    """d/dt of (plant state, controller state) at time t on disturbance segment ``seg`` -> dx[do:].
+
+    Dispatches on the robot's dimensions to :func:`closed_loop_kernel`, compiled for them.
+    """
+    if wl.n == TWO_LINK_N and wl.n_par == TWO_LINK_NPAR and wl.n_mc == TWO_LINK_NMC:
+        closed_loop_kernel(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w,
+                           TWO_LINK_N, TWO_LINK_NPAR, TWO_LINK_NMC)
+    else:
+        for i in range(x.shape[0]):
+            dx[do + i] = math.nan      # no compiled kernels for these dimensions (refused in Python first)
+
+
+@njit(nrt=False)
+def closed_loop_kernel(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, n_, n_par_, n_mc_):
+    """:func:`closed_loop_rhs` for literal dimensions (n_, n_par_, n_mc_)."""
+    wl = work_layout(n_, n_par_, n_mc_)
+    n = wl.n
     reference_eval(rp, t, w, wl.ref)
     disturbance_eval(levels, seg, dp, t, w, wl.tau_d)
     load_measurement(int(lp[1]), n, x, w, wl)
-    law_eval(lp, x, 4 * n, dx, do + 4 * n, sig, so, w, wl)
-    plant_rhs(pp, x, dx, do, w, wl)
+    law_kernel(lp, x, 4 * n, dx, do + 4 * n, sig, so, w, n_, n_par_, n_mc_)
+    plant_kernel(pp, x, dx, do, w, n_, n_par_, n_mc_)
 
 
 @njit(nrt=False)
@@ -56,6 +73,11 @@ def _record(r, t, x, sig, w, wl, n, T_out, X_out, U_out, S_out, TAU_out, QD_out)
         S_out[r, i] = sig[i]
 
 
+def work_size(pp) -> int:
+    """Entries of the work space for the robot of packed plant ``pp``."""
+    return work_layout(int(pp[1]), int(pp[2]), int(pp[3])).size
+
+
 @njit(inline=False)
 def rk4_run(PPs, lp, rp, bounds, steps, levels, dp, x0, record_every, blowup,
             T_out, X_out, U_out, S_out, TAU_out, QD_out):
@@ -66,25 +88,40 @@ def rk4_run(PPs, lp, rp, bounds, steps, levels, dp, x0, record_every, blowup,
     law keeps the nominal model it was built with.  Divergence: a plant state
     beyond ``blowup`` or any non-finite state.
     """
-    n = int(PPs[0, 1])
-    n_par = int(lp[4])
-    wl = work_layout(n, n_par)
     nx = x0.shape[0]
     nsig = S_out.shape[1]
+    wl = work_layout(int(PPs[0, 1]), int(PPs[0, 2]), int(PPs[0, 3]))
     w = np.zeros(wl.size)
     x = x0.copy()
     xt = np.empty(nx)
     kk = np.empty(4 * nx)
     sig = np.empty(2 * nsig)          # stage 0 writes the recorded signals at 0, stages 1-3 at nsig
     return rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
-                    T_out, X_out, U_out, S_out, TAU_out, QD_out, w, wl, xt, kk, sig)
+                    T_out, X_out, U_out, S_out, TAU_out, QD_out, w, xt, kk, sig)
 
 
 @njit(nrt=False)
 def rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
-             T_out, X_out, U_out, S_out, TAU_out, QD_out, w, wl, xt, kk, sig):
-    """The RK4 loop of :func:`rk4_run` on preallocated work arrays (no reference counting inside)."""
-    n = int(PPs[0, 1])
+             T_out, X_out, U_out, S_out, TAU_out, QD_out, w, xt, kk, sig):
+    """The RK4 loop of :func:`rk4_run` on preallocated work arrays (no reference counting inside).
+
+    One branch per robot kind: each builds the work layout from its kind's
+    dimensions, compile-time constants, so that the loop below is compiled
+    for them (unrolled n-loops, constant offsets; 1.6 times faster than with
+    run-time dimensions).  An unknown kind returns STATUS_UNKNOWN_MODEL.
+    """
+    if int(PPs[0, 0]) == TWO_LINK:
+        return _rk4_loop(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
+                         T_out, X_out, U_out, S_out, TAU_out, QD_out, w, xt, kk, sig,
+                         TWO_LINK_N, TWO_LINK_NPAR, TWO_LINK_NMC)
+    return STATUS_UNKNOWN_MODEL, 0, -1, 0
+
+
+@njit(nrt=False)
+def _rk4_loop(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
+              T_out, X_out, U_out, S_out, TAU_out, QD_out, w, xt, kk, sig, n_, n_par_, n_mc_):
+    wl = work_layout(n_, n_par_, n_mc_)
+    n = wl.n
     nx = x.shape[0]
     nsig = S_out.shape[1]
     k = 0
@@ -108,8 +145,8 @@ def rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
                     o = (st - 1) * nx
                     for i in range(nx):
                         xt[i] = x[i] + a * kk[o + i]
-                closed_loop_rhs(t + c * h, xt, seg, pp, lp, rp, levels, dp, kk, st * nx,
-                                sig, 0 if st == 0 else nsig, w, wl)
+                closed_loop_kernel(t + c * h, xt, seg, pp, lp, rp, levels, dp, kk, st * nx,
+                                   sig, 0 if st == 0 else nsig, w, n_, n_par_, n_mc_)
                 if st == 0:
                     if final or k % record_every == 0:
                         _record(r, t, x, sig, w, wl, n, T_out, X_out, U_out, S_out, TAU_out, QD_out)
@@ -148,7 +185,7 @@ def initial_controller_state(pp, lp, rp, x_plant0, t0: float = 0.0) -> np.ndarra
     """Controller state reset from the first measurement (q(0), theta(0) [, velocities])."""
     n = int(pp[1])
     n_par = int(lp[4])
-    wl = work_layout(n, n_par)
+    wl = work_layout(n, n_par, int(pp[3]))
     w = np.zeros(wl.size)
     reference_eval(rp, t0, w, wl.ref)
     load_measurement(int(lp[1]), n, np.ascontiguousarray(x_plant0, dtype=float), w, wl)

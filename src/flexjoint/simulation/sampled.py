@@ -130,7 +130,7 @@ def sampled_run(PPs, lp, rp, bounds, steps, levels, dp, x0, every, delay, sens, 
     """Plant RK4 at step h (uniform), controller every ``every`` plant steps; see the module docstring."""
     n = int(PPs[0, 1])
     n_par = int(lp[4])
-    wl = work_layout(n, n_par)
+    wl = work_layout(n, n_par, int(lp[5]))
     w = np.zeros(wl.size)
     nx = x0.shape[0]
     np_ = 4 * n

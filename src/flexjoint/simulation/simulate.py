@@ -5,8 +5,7 @@ import numpy as np
 
 from ..controllers.laws import SIGNALS
 from .disturbance import Disturbance
-from .._layout import work_layout
-from .engine import STATUS_OK, allocate_outputs, initial_controller_state, n_records, rk4_core, time_grid
+from .engine import STATUS_OK, STATUS_UNKNOWN_MODEL, allocate_outputs, work_size, initial_controller_state, n_records, rk4_core, time_grid
 from .result import DivergenceError, SimResult, state_names
 
 #: Any state beyond this magnitude counts as a blow-up (rad, rad/s, Nm estimates).
@@ -95,10 +94,10 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     nx = x0_full.size
     T_out, X_out, U_out, S_out, TAU_out, QD_out = allocate_outputs(R, nx, n)
     if sampled is None:
-        wl = work_layout(n, n_par)            # work arrays from Python: rk4_core runs without the NRT
+        # work arrays from Python: rk4_core runs without the NRT
         status, k, idx, r = rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x0_full.copy(), int(record_every),
                                      float(blowup), T_out, X_out, U_out, S_out, TAU_out, QD_out,
-                                     np.zeros(wl.size), wl, np.empty(x0_full.size), np.empty(4 * x0_full.size),
+                                     np.zeros(work_size(pp)), np.empty(x0_full.size), np.empty(4 * x0_full.size),
                                      np.empty(2 * S_out.shape[1]))
     else:
         from .sampled import noise_samples, sampled_run
@@ -124,6 +123,8 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
         return SimResult(T_out[:rows], X_out[:rows], U_out[:rows], TAU_out[:rows], QD_out[:rows], sig,
                          n, n_par, controller.name, info)
 
+    if status == STATUS_UNKNOWN_MODEL:
+        raise ValueError(f"plant.kind: the engine has no compiled loop for robot kind {int(pp[0])}")
     if status != STATUS_OK:
         names = state_names(n, n_par)
         partial = build(r)

@@ -34,29 +34,31 @@ from .engine import closed_loop_rhs, initial_controller_state
 def rk4_amplification(z):
     """|R(z)| of classical RK4."""
     z = np.asarray(z, complex)
-    return np.abs(1 + z + z ** 2 / 2 + z ** 3 / 6 + z ** 4 / 24)
+    return np.abs(1 + z * (1 + z / 2 * (1 + z / 3 * (1 + z / 4))))      # Horner form of the Taylor polynomial
 
 
-def rk4_stability_radius(phi: float) -> float:
-    """Radius of RK4's stability region along the ray z = r exp(i phi), pi/2 <= |phi| <= pi.
+def rk4_stability_radius(phi):
+    """Radius of RK4's stability region along the rays z = r exp(i phi), pi/2 <= |phi| <= pi.
 
     The first exit from |R| <= 1 when walking out from the origin, found by a
-    scan then bisection (2.785 on the negative real axis, 2.828 on the imaginary one).
+    scan then bisection (2.785 on the negative real axis, 2.828 on the imaginary
+    one).  Vectorised over ``phi``: a scalar gives a float, an array an array.
     """
-    d = np.exp(1j * phi)
-    rs = np.linspace(1e-6, 4.0, 4001)
-    out = np.flatnonzero(rk4_amplification(rs * d) > 1.0 + 1e-12)
-    if out.size == 0:
-        return 4.0
-    hi = rs[out[0]]
-    lo = rs[max(out[0] - 1, 0)]
+    phi = np.asarray(phi, float)
+    d = np.exp(1j * phi.reshape(-1, 1))
+    rs = np.linspace(1e-6, 4.0, 801)
+    outside = rk4_amplification(rs * d) > 1.0 + 1e-12            # (rays, radii)
+    first = np.where(outside.any(axis=1), outside.argmax(axis=1), -1)
+    hi = np.where(first >= 0, rs[np.maximum(first, 0)], 4.0)
+    lo = np.where(first >= 0, rs[np.maximum(first - 1, 0)], 4.0)
+    d = d[:, 0]
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if rk4_amplification(mid * d) > 1.0 + 1e-12:
-            hi = mid
-        else:
-            lo = mid
-    return float(lo)
+        out = rk4_amplification(mid * d) > 1.0 + 1e-12
+        hi = np.where(out, mid, hi)
+        lo = np.where(out, lo, mid)
+    lo = np.where(first >= 0, lo, 4.0)
+    return float(lo[0]) if phi.ndim == 0 else lo.reshape(phi.shape)
 
 
 @dataclass(frozen=True)
@@ -77,7 +79,7 @@ def closed_loop_jacobian(plant, controller, reference, disturbance=None, x0=None
     _, levels, dp = dist.kernel(max(t, 1e-9) * 2 + 1.0)
     xp0 = plant.rest_state(np.zeros(n)) if x0 is None else np.asarray(x0, float)
     x = np.concatenate([xp0, initial_controller_state(pp, lp, rp, xp0, t)])
-    wl = work_layout(n, int(lp[4]))
+    wl = work_layout(n, int(lp[4]), int(lp[5]))
     w = np.zeros(wl.size)
     sig = np.zeros(N_SIGNALS * n)
     nx = x.size
@@ -104,10 +106,11 @@ def choose_dt(plant, controller, reference, disturbance=None, *, T: float = 3.0,
     stable_dirs = lam[(lam.real < 0) & (np.abs(lam) > 1e-9)]
     dt_stab = dt_max / safety
     fastest = 0j
-    for l in stable_dirs:
-        h = rk4_stability_radius(float(np.angle(l))) / abs(l)
-        if h < dt_stab:
-            dt_stab, fastest = h, complex(l)
+    if stable_dirs.size:
+        h = rk4_stability_radius(np.angle(stable_dirs)) / np.abs(stable_dirs)   # every ray at once
+        i = int(np.argmin(h))
+        if h[i] < dt_stab:
+            dt_stab, fastest = float(h[i]), complex(stable_dirs[i])
     dt_acc = dt_max
     if stable_dirs.size:
         z_acc = float(np.clip(0.5 * (rtol / 1e-6) ** 0.25, 0.02, 1.0))
