@@ -63,7 +63,8 @@ def rhs_cost_ns(sc):
     """ns per closed-loop right-hand side, in a compiled loop (median of 5)."""
     from numba import njit
     from flexjoint._layout import work_layout
-    from flexjoint.simulation.engine import closed_loop_rhs, initial_controller_state
+    from flexjoint._jit import call_with_dims
+    from flexjoint.simulation.engine import closed_loop_kernel, initial_controller_state
     plant, ref = sc.plant(), sc.reference()
     pp, lp, rp = plant.kernel(), RAOFTC().kernel(plant), ref.kernel()
     wl = work_layout(2, 5, 1)
@@ -76,16 +77,18 @@ def rhs_cost_ns(sc):
     dp = np.zeros(6)
 
     @njit
-    def loop(N, x, pp, lp, rp, levels, dp, dx, sig, w, wl):
+    def loop(N, x, pp, lp, rp, levels, dp, dx, sig, w, kind_, n_, n_par_, n_mc_):
         for k in range(N):
             x[0] += 1e-12                       # defeat loop-invariant hoisting
-            closed_loop_rhs(0.1, x, 0, pp, lp, rp, levels, dp, dx, 0, sig, 0, w, wl)
-    loop(10, x, pp, lp, rp, levels, dp, dx, sig, w, wl)
+            closed_loop_kernel(0.1 + 1e-7 * k, x, 0, pp, lp, rp, levels, dp, dx, 0, sig, 0, w, True,
+                               kind_, n_, n_par_, n_mc_)
+    args = (x, pp, lp, rp, levels, dp, dx, sig, w, int(pp[0]), wl.n, wl.n_par, wl.n_mc)
+    call_with_dims(loop, 10, *args)
     N = 200_000
     ts = []
     for _ in range(5):
         t0 = time.perf_counter()
-        loop(N, x, pp, lp, rp, levels, dp, dx, sig, w, wl)
+        call_with_dims(loop, N, *args)
         ts.append((time.perf_counter() - t0) / N * 1e9)
     return statistics.median(ts)
 

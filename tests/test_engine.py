@@ -289,7 +289,7 @@ _SUBPROCESS = textwrap.dedent("""
     import numba
     assert numba.config.DISABLE_JIT, "NUMBA_DISABLE_JIT not honoured"
     from flexjoint.models import plant as plant_mod
-    assert not hasattr(plant_mod.plant_rhs, "signatures"), "plant_rhs is still a numba dispatcher"
+    assert not hasattr(plant_mod.plant_kernel, "signatures"), "plant_kernel is still a numba dispatcher"
     from flexjoint import FlexibleJointPlant, RAOFTC, simulate, two_link
     from flexjoint.simulation import section6_reference
     from flexjoint.simulation import Disturbance, Pulse

@@ -15,6 +15,7 @@ import os
 from pathlib import Path
 
 import numba
+import numpy as np
 
 _PKG = Path(__file__).resolve().parent
 
@@ -63,3 +64,37 @@ def njit(fn=None, *, inline: bool = False, parallel: bool = False, nrt: bool = T
         return numba.njit(**opts)(fn)
     finally:
         numba.config.CACHE_DIR = old
+
+
+_SPECIALISED: dict = {}
+
+
+def call_with_dims(fn, *args):
+    """Call the compiled kernel ``fn`` from Python with its last four arguments, the robot's
+    kind and dimensions (kind, n, n_par, n_mc), compiled in as constants.
+
+    Inside compiled code the engine passes the dimensions as literal ints, and numba
+    compiles each kernel for them (unrolled n-loops, constant offsets).  From Python,
+    an int argument would get a second, generic compilation instead; this looks up
+    (or compiles, or loads from the cache) the specialisation for literal dimensions
+    and calls its entry point directly.  Without the JIT it is a plain call.
+    """
+    if not hasattr(fn, "compile"):                   # NUMBA_DISABLE_JIT=1
+        return fn(*args)
+    head = args[:-4]
+    dims = tuple(int(d) for d in args[-4:])
+    key = (fn, dims, *map(_type_key, head))
+    entry = _SPECIALISED.get(key)
+    if entry is None:
+        from numba import typeof, types
+        entry = fn.compile(tuple(typeof(a) for a in head) + tuple(types.literal(d) for d in dims))
+        _SPECIALISED[key] = entry
+    return entry(*head, *dims)
+
+
+def _type_key(a):
+    """What decides numba's type of an argument, cheaply (numba.typeof costs about 15 us per array)."""
+    if isinstance(a, np.ndarray):
+        f = a.flags
+        return a.dtype.str, a.ndim, f.c_contiguous, f.f_contiguous, f.writeable, f.aligned
+    return type(a)

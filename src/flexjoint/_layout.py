@@ -139,11 +139,10 @@ def law_block_sizes(n: int, n_par: int, n_mc: int) -> dict:
 class WorkLayout(NamedTuple):
     """Work space: the robot's dimensions, then the plant part (depends on n), then the law part.
 
-    The dimensions travel with the layout.  The compiled loops build it from
-    the robot kind's constants (engine.rk4_core), so that LLVM sees every
-    dimension and offset as a constant: it unrolls the n-loops and keeps the
-    values in registers.  Called from Python, the same kernels run with
-    run-time dimensions.
+    The dimensions travel with the layout.  The compiled kernels take the
+    dimensions as literal ints (``_jit.call_with_dims``) and build the layout
+    from them, so that every dimension and offset is a compile-time constant:
+    LLVM unrolls the n-loops and keeps values in registers.
     """
 
     n: int        # joints

@@ -18,14 +18,12 @@ reference at wl.ref (q_d, q_d', q_d''); u is written to wl.u.
 from __future__ import annotations
 
 
-from .._jit import njit
-import math
+from .._jit import call_with_dims, njit
 
 from .._layout import LAW_L1, LAW_LAM_C, LAW_M1, LAW_SIGMA, law_layout, law_layout_dims, work_layout
 from .._linalg import norm, sign, solve_spd
 from ..filters.differential import filter_derivative, filter_initial_state, filter_output
-from ..models.rigid import (TWO_LINK_N, TWO_LINK_NMC, TWO_LINK_NPAR, rigid_Cv, rigid_G, rigid_M, rigid_trig,
-                            rigid_Y)
+from ..models.rigid import rigid_Cv, rigid_G, rigid_M, rigid_trig, rigid_Y
 from ..models.singular_perturbation import h0_kernel
 
 # law kinds
@@ -52,34 +50,29 @@ def state_size(n: int, n_par: int) -> int:
     return 2 * n + n_par + 3
 
 
-@njit(nrt=False)
 def law_eval(lp, xc, xco, dxc, dxo, sig, so, w, wl):
     """Torque u (-> w[wl.u:]), controller-state derivative (-> dxc[dxo:]) and signals (-> sig[so:]).
 
     Output-feedback laws (RA-OFTC) never read the velocities of the
-    measurement; the engine hands them NaN to prove it.  Dispatches on the
-    robot's dimensions to :func:`law_kernel`, compiled for them as constants.
+    measurement; the engine hands them NaN to prove it.  From Python: calls
+    :func:`law_kernel` compiled for the dimensions of the work layout ``wl``.
     """
-    if wl.n == TWO_LINK_N and wl.n_par == TWO_LINK_NPAR and wl.n_mc == TWO_LINK_NMC:
-        law_kernel(lp, xc, xco, dxc, dxo, sig, so, w, TWO_LINK_N, TWO_LINK_NPAR, TWO_LINK_NMC)
-    else:
-        for i in range(wl.n):
-            w[wl.u + i] = math.nan          # no compiled law for these dimensions (refused in Python first)
+    call_with_dims(law_kernel, lp, xc, xco, dxc, dxo, sig, so, w, int(lp[2]), wl.n, wl.n_par, wl.n_mc)
 
 
 @njit(nrt=False)
-def law_kernel(lp, xc, xco, dxc, dxo, sig, so, w, n_, n_par_, n_mc_):
-    """:func:`law_eval` for a robot of n_ joints, n_par_ parameters and n_mc_ model constants.
+def law_kernel(lp, xc, xco, dxc, dxo, sig, so, w, kind_, n_, n_par_, n_mc_):
+    """The law (see :func:`law_eval`) for a robot of kind kind_ with n_ joints, n_par_ parameters, n_mc_ constants.
 
-    The engine passes the dimensions as literal constants, so numba compiles
-    this kernel for them: unrolled n-loops, constant offsets (about 2.4 times
-    faster than with run-time dimensions).
+    The engine passes the dimensions as literal ints, so numba compiles this
+    kernel for them: unrolled n-loops, constant offsets (measured 1.6 times
+    faster than with run-time dimensions).  From Python use :func:`law_eval`.
     """
     wl = work_layout(n_, n_par_, n_mc_)
     ll = law_layout_dims(lp, n_, n_par_, n_mc_)
     n = ll.n
     npar = ll.n_par
-    kind = ll.model_kind
+    kind = kind_                 # the robot kind (literal): the rigid-body dispatch folds away
     lam_c = lp[LAW_LAM_C]
     l1 = lp[LAW_L1]
     m1 = lp[LAW_M1]

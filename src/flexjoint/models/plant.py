@@ -14,10 +14,10 @@ import math
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import call_with_dims, njit
 from .._layout import plant_layout, plant_layout_dims, work_layout
 from .._linalg import solve_spd
-from .rigid import TWO_LINK_N, TWO_LINK_NMC, TWO_LINK_NPAR, rigid_Cv, rigid_G, rigid_M, rigid_potential, rigid_trig
+from .rigid import rigid_Cv, rigid_G, rigid_M, rigid_potential, rigid_trig
 from .two_link import RigidModel
 
 
@@ -119,33 +119,28 @@ class FlexibleJointPlant:
         return plant_energy(self.kernel(), x)
 
 
-@njit(nrt=False)
 def plant_rhs(pp, x, dx, do, w, wl):
-    """Right-hand side of eqs. (1)-(3) and (22) -> dx[do:do + 4n]; dispatches to :func:`plant_kernel`."""
-    if wl.n == TWO_LINK_N and wl.n_par == TWO_LINK_NPAR and wl.n_mc == TWO_LINK_NMC:
-        plant_kernel(pp, x, dx, do, w, TWO_LINK_N, TWO_LINK_NPAR, TWO_LINK_NMC)
-    else:
-        for i in range(4 * wl.n):
-            dx[do + i] = math.nan         # no compiled plant for these dimensions (refused in Python first)
+    """Right-hand side of eqs. (1)-(3) and (22) -> dx[do:do + 4n], from Python (see :func:`plant_kernel`)."""
+    call_with_dims(plant_kernel, pp, x, dx, do, w, int(pp[0]), wl.n, wl.n_par, wl.n_mc)
 
 
 @njit(nrt=False)
-def plant_kernel(pp, x, dx, do, w, n_, n_par_, n_mc_):
+def plant_kernel(pp, x, dx, do, w, kind_, n_, n_par_, n_mc_):
     """Right-hand side of eqs. (1)-(3) with w = -tau_d (22); writes dx[do:do + 4n].
 
     q'' = M^-1 (Z + tau_d - C q' - G),  theta'' = J^-1 (u - Z - f),  Z = K (theta - q).
     Realism options (0 by default, so the printed model is unchanged): joint
     damping adds D (theta' - q') to Z; motor friction f = b_v theta' + F_c tanh(theta' / v_c).
     x = (q, theta, q', theta') at offset 0; u and tau_d are read from the work space w.
-    Compiled for the dimensions given (literal constants from :func:`plant_rhs` and the engine).
+    Compiled for the dimensions given (literal ints from the engine, or :func:`plant_rhs`).
     """
     wl = work_layout(n_, n_par_, n_mc_)
     pl = plant_layout_dims(pp, n_, n_par_, n_mc_)
     n = pl.n
-    rigid_trig(pl.kind, x, 0, w, wl.tp)                                    # cos, sin of q
-    rigid_M(pl.kind, pp, pl.P, w, wl.tp, w, wl.M)                          # M(q)
-    rigid_Cv(pl.kind, pp, pl.P, w, wl.tp, x, 2 * n, x, 2 * n, w, wl.pa)    # C(q, q') q'
-    rigid_G(pl.kind, pp, pl.P, pp, pl.mc, w, wl.tp, w, wl.pb)              # G(q)
+    rigid_trig(kind_, x, 0, w, wl.tp)                                    # cos, sin of q
+    rigid_M(kind_, pp, pl.P, w, wl.tp, w, wl.M)                          # M(q)
+    rigid_Cv(kind_, pp, pl.P, w, wl.tp, x, 2 * n, x, 2 * n, w, wl.pa)    # C(q, q') q'
+    rigid_G(kind_, pp, pl.P, pp, pl.mc, w, wl.tp, w, wl.pb)              # G(q)
     for i in range(n):
         thd = x[3 * n + i]
         Z = pp[pl.K + i] * (x[n + i] - x[i])                               # eq. (3)

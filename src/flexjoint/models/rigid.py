@@ -29,11 +29,6 @@ TWO_LINK = 0
 # --------------------------------------------------------------------------
 #: size of the trig block of each kind
 TWO_LINK_NTRIG = 4
-#: the two-link arm's dimensions: joints, identifiable parameters, model constants.  The engine's
-#: compiled loops build their work layout from these constants (simulation/engine.py, rk4_core).
-TWO_LINK_N = 2
-TWO_LINK_NPAR = 5
-TWO_LINK_NMC = 1
 
 
 @njit(nrt=False)

@@ -22,12 +22,12 @@ import numba
 import numpy as np
 from numba import prange
 
-from .._jit import njit
+from .._jit import call_with_dims, njit
 from ..controllers.laws import N_SIGNALS
 from ..metrics import kernels as mk
 from ..metrics.table1 import MetricSettings, metric_names
 from .disturbance import Disturbance
-from .engine import STATUS_OK, initial_controller_state, n_records, rk4_run, time_grid
+from .engine import STATUS_OK, dims, initial_controller_state, n_records, rk4_run, time_grid
 from .result import state_names
 from .simulate import BLOWUP
 
@@ -56,15 +56,18 @@ class BatchResult:
 
 @njit(parallel=True)
 def batch_kernel(PP, LP, RP, bounds, steps, LEVELS, DP, X0, blowup, AMP, ms, dec_every, DEC,
-                 VALS, CODES, STATUS, TFAIL, IFAIL):
-    """Run every member b of the batch (prange over b): RK4 run, Table I row, decimated e and u."""
+                 VALS, CODES, STATUS, TFAIL, IFAIL, kind_, n_, n_par_, n_mc_):
+    """Run every member b of the batch (prange over b): RK4 run, Table I row, decimated e and u.
+
+    (kind_, n_, n_par_, n_mc_): the robot's dimensions, compiled in (call through _jit.call_with_dims).
+    """
     N = PP.shape[0]
     total = 0
     for s_ in range(steps.shape[0]):
         total += steps[s_]
     R = (total - 1) + 2
     nx = X0.shape[1]
-    n = int(PP[0, 0, 1])
+    n = n_
     for b in prange(N):
         T_out = np.zeros(R)
         X_out = np.zeros((R, nx))
@@ -73,7 +76,7 @@ def batch_kernel(PP, LP, RP, bounds, steps, LEVELS, DP, X0, blowup, AMP, ms, dec
         TAU_out = np.zeros((R, n))
         QD_out = np.zeros((R, n))
         status, k, idx, r = rk4_run(PP[b], LP[b], RP[b], bounds, steps, LEVELS[b], DP[b], X0[b], 1, blowup,
-                                    T_out, X_out, U_out, S_out, TAU_out, QD_out)
+                                    T_out, X_out, U_out, S_out, TAU_out, QD_out, kind_, n_, n_par_, n_mc_)
         STATUS[b] = status
         if status != STATUS_OK:
             TFAIL[b] = T_out[r]
@@ -173,9 +176,9 @@ def run_batch(runs, *, T: float = 3.0, dt: float = 5e-4, metrics: MetricSettings
     try:
         for a in range(0, N, chunk):
             b = min(N, a + chunk)
-            batch_kernel(PP3[a:b], LP[a:b], RP[a:b], bounds, steps, LEVELS[a:b], DP[a:b], X0[a:b], float(blowup),
-                         AMP[a:b], ms, dec, DEC[a:b] if dec else DEC, VALS[a:b], CODES[a:b], STATUS[a:b],
-                         TFAIL[a:b], IFAIL[a:b])
+            call_with_dims(batch_kernel, PP3[a:b], LP[a:b], RP[a:b], bounds, steps, LEVELS[a:b], DP[a:b], X0[a:b],
+                           float(blowup), AMP[a:b], ms, dec, DEC[a:b] if dec else DEC, VALS[a:b], CODES[a:b],
+                           STATUS[a:b], TFAIL[a:b], IFAIL[a:b], *dims(PP3[0, 0]))
             if progress:
                 el = time.perf_counter() - t0
                 print(f"\rbatch: {b}/{N} runs, {el:.1f} s, {b / el:.0f} runs/s", end="", file=sys.stderr,

@@ -12,17 +12,15 @@ import math
 
 import numpy as np
 
-from .._jit import njit
+from .._jit import call_with_dims, njit
 from .._layout import work_layout
 from ..controllers.laws import N_SIGNALS, law_initial_state, law_kernel, state_size
 from ..models.plant import plant_kernel
-from ..models.rigid import TWO_LINK, TWO_LINK_N, TWO_LINK_NMC, TWO_LINK_NPAR
 from .disturbance import disturbance_eval
 from .reference import reference_eval
 
 STATUS_OK = 0
 STATUS_DIVERGED = 1
-STATUS_UNKNOWN_MODEL = 2
 
 
 @njit(nrt=False)
@@ -34,30 +32,30 @@ def load_measurement(full_state, n, x, w, wl):
         w[wl.meas + i] = x[i] if full_state == 1 else math.nan
 
 
-@njit(nrt=False)
 def closed_loop_rhs(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, wl):
     """d/dt of (plant state, controller state) at time t on disturbance segment ``seg`` -> dx[do:].
 
-    Dispatches on the robot's dimensions to :func:`closed_loop_kernel`, compiled for them.
+    From Python: :func:`closed_loop_kernel` compiled for the dimensions of ``wl``.
     """
-    if wl.n == TWO_LINK_N and wl.n_par == TWO_LINK_NPAR and wl.n_mc == TWO_LINK_NMC:
-        closed_loop_kernel(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w,
-                           TWO_LINK_N, TWO_LINK_NPAR, TWO_LINK_NMC)
-    else:
-        for i in range(x.shape[0]):
-            dx[do + i] = math.nan      # no compiled kernels for these dimensions (refused in Python first)
+    call_with_dims(closed_loop_kernel, float(t), x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, True,
+                   int(pp[0]), wl.n, wl.n_par, wl.n_mc)
 
 
 @njit(nrt=False)
-def closed_loop_kernel(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, n_, n_par_, n_mc_):
-    """:func:`closed_loop_rhs` for literal dimensions (n_, n_par_, n_mc_)."""
+def closed_loop_kernel(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, inputs, kind_, n_, n_par_, n_mc_):
+    """:func:`closed_loop_rhs` for literal dimensions (kind_, n_, n_par_, n_mc_).
+
+    ``inputs`` False reuses the reference and disturbance already in w (RK4's
+    third stage is at the same time as its second).
+    """
     wl = work_layout(n_, n_par_, n_mc_)
     n = wl.n
-    reference_eval(rp, t, w, wl.ref)
-    disturbance_eval(levels, seg, dp, t, w, wl.tau_d)
+    if inputs:
+        reference_eval(rp, t, w, wl.ref)
+        disturbance_eval(levels, seg, dp, t, w, wl.tau_d)
     load_measurement(int(lp[1]), n, x, w, wl)
-    law_kernel(lp, x, 4 * n, dx, do + 4 * n, sig, so, w, n_, n_par_, n_mc_)
-    plant_kernel(pp, x, dx, do, w, n_, n_par_, n_mc_)
+    law_kernel(lp, x, 4 * n, dx, do + 4 * n, sig, so, w, kind_, n_, n_par_, n_mc_)
+    plant_kernel(pp, x, dx, do, w, kind_, n_, n_par_, n_mc_)
 
 
 @njit(nrt=False)
@@ -73,53 +71,51 @@ def _record(r, t, x, sig, w, wl, n, T_out, X_out, U_out, S_out, TAU_out, QD_out)
         S_out[r, i] = sig[i]
 
 
+def dims(pp) -> tuple[int, int, int, int]:
+    """The robot's kind and dimensions (kind, n, n_par, n_mc) from its packed plant: the kernels' last four
+    arguments, compiled in as constants (flexjoint._jit.call_with_dims)."""
+    return int(pp[0]), int(pp[1]), int(pp[2]), int(pp[3])
+
+
 def work_size(pp) -> int:
     """Entries of the work space for the robot of packed plant ``pp``."""
-    return work_layout(int(pp[1]), int(pp[2]), int(pp[3])).size
+    return work_layout(*dims(pp)[1:]).size
 
 
 @njit(inline=False)
 def rk4_run(PPs, lp, rp, bounds, steps, levels, dp, x0, record_every, blowup,
-            T_out, X_out, U_out, S_out, TAU_out, QD_out):
+            T_out, X_out, U_out, S_out, TAU_out, QD_out, kind_, n_, n_par_, n_mc_):
     """Integrate the closed loop; returns (status, steps taken, failing state index, rows recorded).
 
     Classical RK4.  ``PPs`` holds the packed plant of every segment (nseg rows):
     the plant may change at a segment edge (a payload picked up mid-run); the
     law keeps the nominal model it was built with.  Divergence: a plant state
-    beyond ``blowup`` or any non-finite state.
+    beyond ``blowup`` or any non-finite state.  (kind_, n_, n_par_, n_mc_): the
+    robot's dimensions, literal ints from the caller (see :func:`rk4_core`).
     """
     nx = x0.shape[0]
     nsig = S_out.shape[1]
-    wl = work_layout(int(PPs[0, 1]), int(PPs[0, 2]), int(PPs[0, 3]))
+    wl = work_layout(n_, n_par_, n_mc_)
     w = np.zeros(wl.size)
     x = x0.copy()
     xt = np.empty(nx)
     kk = np.empty(4 * nx)
     sig = np.empty(2 * nsig)          # stage 0 writes the recorded signals at 0, stages 1-3 at nsig
     return rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
-                    T_out, X_out, U_out, S_out, TAU_out, QD_out, w, xt, kk, sig)
+                    T_out, X_out, U_out, S_out, TAU_out, QD_out, w, xt, kk, sig, kind_, n_, n_par_, n_mc_)
 
 
 @njit(nrt=False)
 def rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
-             T_out, X_out, U_out, S_out, TAU_out, QD_out, w, xt, kk, sig):
+             T_out, X_out, U_out, S_out, TAU_out, QD_out, w, xt, kk, sig, kind_, n_, n_par_, n_mc_):
     """The RK4 loop of :func:`rk4_run` on preallocated work arrays (no reference counting inside).
 
-    One branch per robot kind: each builds the work layout from its kind's
-    dimensions, compile-time constants, so that the loop below is compiled
-    for them (unrolled n-loops, constant offsets; 1.6 times faster than with
-    run-time dimensions).  An unknown kind returns STATUS_UNKNOWN_MODEL.
+    (kind_, n_, n_par_, n_mc_) are the robot's dimensions.  Called through
+    :func:`flexjoint._jit.call_with_dims` (or with literal ints from compiled
+    code), numba compiles the loop and every kernel below it for them:
+    unrolled n-loops and constant offsets, 1.6 times faster than with
+    run-time dimensions.
     """
-    if int(PPs[0, 0]) == TWO_LINK:
-        return _rk4_loop(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
-                         T_out, X_out, U_out, S_out, TAU_out, QD_out, w, xt, kk, sig,
-                         TWO_LINK_N, TWO_LINK_NPAR, TWO_LINK_NMC)
-    return STATUS_UNKNOWN_MODEL, 0, -1, 0
-
-
-@njit(nrt=False)
-def _rk4_loop(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
-              T_out, X_out, U_out, S_out, TAU_out, QD_out, w, xt, kk, sig, n_, n_par_, n_mc_):
     wl = work_layout(n_, n_par_, n_mc_)
     n = wl.n
     nx = x.shape[0]
@@ -146,7 +142,7 @@ def _rk4_loop(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
                     for i in range(nx):
                         xt[i] = x[i] + a * kk[o + i]
                 closed_loop_kernel(t + c * h, xt, seg, pp, lp, rp, levels, dp, kk, st * nx,
-                                   sig, 0 if st == 0 else nsig, w, n_, n_par_, n_mc_)
+                                   sig, 0 if st == 0 else nsig, w, st != 2, kind_, n_, n_par_, n_mc_)
                 if st == 0:
                     if final or k % record_every == 0:
                         _record(r, t, x, sig, w, wl, n, T_out, X_out, U_out, S_out, TAU_out, QD_out)

@@ -22,8 +22,8 @@ import numpy as np
 
 from .._jit import njit
 from .._layout import law_layout, work_layout
-from ..controllers.laws import H0DOT_FILTER, RAOFTC, law_eval
-from ..models.plant import plant_rhs
+from ..controllers.laws import H0DOT_FILTER, RAOFTC, law_kernel
+from ..models.plant import plant_kernel
 from .disturbance import disturbance_eval
 from .engine import STATUS_DIVERGED, STATUS_OK, _record
 from .reference import reference_eval
@@ -126,11 +126,14 @@ def discrete_update(lp, xc, dxc, sig, Ts):
 
 @njit(inline=False)
 def sampled_run(PPs, lp, rp, bounds, steps, levels, dp, x0, every, delay, sens, act, noise, prev0,
-                record_every, blowup, T_out, X_out, U_out, S_out, TAU_out, QD_out):
-    """Plant RK4 at step h (uniform), controller every ``every`` plant steps; see the module docstring."""
-    n = int(PPs[0, 1])
-    n_par = int(lp[4])
-    wl = work_layout(n, n_par, int(lp[5]))
+                record_every, blowup, T_out, X_out, U_out, S_out, TAU_out, QD_out, kind_, n_, n_par_, n_mc_):
+    """Plant RK4 at step h (uniform), controller every ``every`` plant steps; see the module docstring.
+
+    (kind_, n_, n_par_, n_mc_): the robot's dimensions, compiled in as constants (call through
+    flexjoint._jit.call_with_dims, as engine.rk4_core).
+    """
+    wl = work_layout(n_, n_par_, n_mc_)
+    n = wl.n
     w = np.zeros(wl.size)
     nx = x0.shape[0]
     np_ = 4 * n
@@ -162,7 +165,7 @@ def sampled_run(PPs, lp, rp, bounds, steps, levels, dp, x0, every, delay, sens, 
             if k % every == 0 or final:
                 reference_eval(rp, t, w, wl.ref)
                 measure(int(lp[1]), n, x, sens, noise[min(s, noise.shape[0] - 1)], Ts, prev, w, wl)
-                law_eval(lp, xc, 0, dxc, 0, sig, 0, w, wl)
+                law_kernel(lp, xc, 0, dxc, 0, sig, 0, w, kind_, n_, n_par_, n_mc_)
                 for i in range(n):
                     ucmd = w[wl.u + i]
                     lim = act[i]
@@ -196,7 +199,7 @@ def sampled_run(PPs, lp, rp, bounds, steps, levels, dp, x0, every, delay, sens, 
                 for i in range(n):
                     w[wl.u + i] = u_hold[i]
                 disturbance_eval(levels, seg, dp, t + c * h, w, wl.tau_d)
-                plant_rhs(pp, xt, kk, st * np_, w, wl)
+                plant_kernel(pp, xt, kk, st * np_, w, kind_, n_, n_par_, n_mc_)
             for i in range(np_):
                 x[i] += h / 6.0 * (kk[i] + 2.0 * kk[np_ + i] + 2.0 * kk[2 * np_ + i] + kk[3 * np_ + i])
             k += 1

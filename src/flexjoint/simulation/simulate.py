@@ -5,7 +5,9 @@ import numpy as np
 
 from ..controllers.laws import SIGNALS
 from .disturbance import Disturbance
-from .engine import STATUS_OK, STATUS_UNKNOWN_MODEL, allocate_outputs, work_size, initial_controller_state, n_records, rk4_core, time_grid
+from .._jit import call_with_dims
+from .engine import (STATUS_OK, allocate_outputs, dims, initial_controller_state, n_records, rk4_core, time_grid,
+                     work_size)
 from .result import DivergenceError, SimResult, state_names
 
 #: Any state beyond this magnitude counts as a blow-up (rad, rad/s, Nm estimates).
@@ -95,10 +97,10 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     T_out, X_out, U_out, S_out, TAU_out, QD_out = allocate_outputs(R, nx, n)
     if sampled is None:
         # work arrays from Python: rk4_core runs without the NRT
-        status, k, idx, r = rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x0_full.copy(), int(record_every),
-                                     float(blowup), T_out, X_out, U_out, S_out, TAU_out, QD_out,
-                                     np.zeros(work_size(pp)), np.empty(x0_full.size), np.empty(4 * x0_full.size),
-                                     np.empty(2 * S_out.shape[1]))
+        status, k, idx, r = call_with_dims(
+            rk4_core, PPs, lp, rp, bounds, steps, levels, dp, x0_full.copy(), int(record_every), float(blowup),
+            T_out, X_out, U_out, S_out, TAU_out, QD_out, np.zeros(work_size(pp)), np.empty(x0_full.size),
+            np.empty(4 * x0_full.size), np.empty(2 * S_out.shape[1]), *dims(pp))
     else:
         from .sampled import noise_samples, sampled_run
         every = sampled.check(float(dt), bounds)
@@ -109,9 +111,9 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
         act = sampled.actuators.pack(n)
         noise = noise_samples(sampled.sensors, n_samp, n)
         prev0 = np.concatenate([xp0[:2 * n] + sens[5:5 + 2 * n], np.zeros(2 * n)])
-        status, k, idx, r = sampled_run(PPs, lp, rp, bounds, steps, levels, dp, x0_full, every,
-                                        int(bool(sampled.delay)), sens, act, noise, prev0, int(record_every),
-                                        float(blowup), T_out, X_out, U_out, S_out, TAU_out, QD_out)
+        status, k, idx, r = call_with_dims(sampled_run, PPs, lp, rp, bounds, steps, levels, dp, x0_full, every,
+                                           int(bool(sampled.delay)), sens, act, noise, prev0, int(record_every),
+                                           float(blowup), T_out, X_out, U_out, S_out, TAU_out, QD_out, *dims(pp))
     info = dict(settings or {})
     info.setdefault("controller", controller.settings())
     info.setdefault("simulation", {"T": float(T), "dt": float(dt), "steps": N, "record_every": int(record_every),
@@ -123,8 +125,6 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
         return SimResult(T_out[:rows], X_out[:rows], U_out[:rows], TAU_out[:rows], QD_out[:rows], sig,
                          n, n_par, controller.name, info)
 
-    if status == STATUS_UNKNOWN_MODEL:
-        raise ValueError(f"plant.kind: the engine has no compiled loop for robot kind {int(pp[0])}")
     if status != STATUS_OK:
         names = state_names(n, n_par)
         partial = build(r)
