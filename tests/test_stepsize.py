@@ -11,6 +11,18 @@ def test_rk4_stability_radius_known_values():
     assert rk4_stability_radius(np.pi / 2 + 1e-12) == pytest.approx(2 * np.sqrt(2), rel=1e-6)
 
 
+def test_rk4_stability_radius_vectorised_equals_one_ray_at_a_time():
+    phis = np.array([np.pi, 3.0, 2.5, 2.0, -2.0, np.pi / 2 + 1e-9])
+    rays = rk4_stability_radius(phis)
+    assert rays.shape == phis.shape
+    np.testing.assert_allclose(rays, [rk4_stability_radius(float(p)) for p in phis], rtol=1e-13)
+    for phi, r in zip(phis, rays):          # |R| = 1 on the boundary, < 1 just inside it
+        z = r * np.exp(1j * phi)
+        R = lambda z: abs(1 + z + z ** 2 / 2 + z ** 3 / 6 + z ** 4 / 24)  # noqa: E731
+        assert R(z) == pytest.approx(1.0, abs=1e-9)
+        assert R(0.99 * z) < 1.0
+
+
 def _spectral_radius_rk4(J, h):
     Z = h * J
     I = np.eye(J.shape[0])

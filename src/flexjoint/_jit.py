@@ -83,23 +83,42 @@ def call_with_dims(fn, *args):
     """Call the compiled kernel ``fn`` from Python with its last four arguments, the robot's
     kind and dimensions (kind, n, n_par, n_mc), compiled in as constants.
 
-    Inside compiled code the engine passes the dimensions as literal ints, and numba
-    compiles each kernel for them (unrolled n-loops, constant offsets).  From Python,
-    an int argument would get a second, generic compilation instead; this looks up
-    (or compiles, or loads from the cache) the specialisation for literal dimensions
-    and calls its entry point directly.  Without the JIT it is a plain call.
+    Inside compiled code the engine passes them as literal ints, and numba
+    compiles each kernel for them (unrolled n-loops, constant offsets).  From
+    Python, an int argument would get a second, generic compilation instead;
+    this calls the specialisation for literal values (compiled, or loaded from
+    the cache, on first use) through its entry point.  Without the JIT it is a
+    plain call.
     """
+    n = len(args)
+    return call_literal(fn, args, (n - 4, n - 3, n - 2, n - 1))
+
+
+def call_with_kind(fn, kind, *args):
+    """Call the compiled kernel ``fn(kind, *args)`` from Python with the robot kind compiled in,
+    as the engine's kernels call it (the rigid-body kernels of models/rigid.py)."""
+    return call_literal(fn, (kind, *args), (0,))
+
+
+def call_literal(fn, args, literal):
+    """``fn(*args)`` with the arguments at positions ``literal`` (ints) compiled in as constants."""
     if not hasattr(fn, "compile"):                   # NUMBA_DISABLE_JIT=1
         return fn(*args)
-    head = args[:-4]
-    dims = tuple(int(d) for d in args[-4:])
-    key = (fn, dims, *map(_type_key, head))
+    lits = tuple(int(args[i]) for i in literal)
+    key = (fn, literal, lits, *map(_type_key, args))
     entry = _SPECIALISED.get(key)
     if entry is None:
         from numba import typeof, types
-        entry = fn.compile(tuple(typeof(a) for a in head) + tuple(types.literal(d) for d in dims))
+        sig = tuple(types.literal(int(a)) if i in literal else typeof(a) for i, a in enumerate(args))
+        entry = fn.compile(sig)
         _SPECIALISED[key] = entry
-    return entry(*head, *dims)
+    return entry(*args)
+
+
+def py(fn):
+    """The plain-Python function behind compiled kernel ``fn``, for one-off calls from Python
+    (layouts, initial states) that are not worth a compilation of their own."""
+    return getattr(fn, "py_func", fn)
 
 
 def _type_key(a):
@@ -108,3 +127,37 @@ def _type_key(a):
         f = a.flags
         return a.dtype.str, a.ndim, f.c_contiguous, f.f_contiguous, f.writeable, f.aligned
     return type(a)
+
+
+def is_cached(fn) -> bool:
+    """Whether numba's cache (under :data:`CACHE_DIR`) holds compiled code of kernel ``fn``."""
+    py = getattr(fn, "py_func", None)
+    if py is None:                                   # NUMBA_DISABLE_JIT=1: nothing to compile
+        return True
+    mod = py.__module__.rsplit(".", 1)[-1]
+    return any(Path(CACHE_DIR).rglob(f"{mod}.{py.__qualname__}-*.nbi"))
+
+
+def compile_in_background(target: str):
+    """Start a helper process that runs ``target`` ('package.module:function'), which compiles
+    kernels into the shared cache, while this process goes on compiling others.
+
+    numba compiles on one core; a cold start of the main job is compile-bound, so
+    independent kernels (the metrics) compile beside the engine on a second core.
+    When this process reaches them it loads them from the cache if the helper has
+    finished, else compiles them itself: the result is the same either way.  The
+    helper is stopped when this process exits.  Returns the Popen, or None.
+    """
+    import atexit
+    import subprocess
+    import sys
+    if (os.cpu_count() or 1) < 2 or numba.config.DISABLE_JIT:
+        return None
+    mod, func = target.split(":")
+    env = dict(os.environ, NUMBA_CACHE_DIR=os.environ.get("NUMBA_CACHE_DIR", ""))
+    if not env["NUMBA_CACHE_DIR"]:
+        env.pop("NUMBA_CACHE_DIR")
+    proc = subprocess.Popen([sys.executable, "-c", f"import {mod} as m; m.{func}()"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    atexit.register(lambda: proc.poll() is None and proc.kill())
+    return proc

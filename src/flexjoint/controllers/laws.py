@@ -18,9 +18,9 @@ reference at wl.ref (q_d, q_d', q_d''); u is written to wl.u.
 from __future__ import annotations
 
 
-from .._jit import call_with_dims, njit
+from .._jit import call_with_dims, njit, py
 
-from .._layout import LAW_L1, LAW_LAM_C, LAW_M1, LAW_SIGMA, law_layout, law_layout_dims, work_layout
+from .._layout import LAW_L1, LAW_LAM_C, LAW_M1, LAW_SIGMA, law_layout_dims, work_layout
 from .._linalg import norm, sign, solve_spd
 from ..filters.differential import filter_derivative, filter_initial_state, filter_output
 from ..models.rigid import rigid_Cv, rigid_G, rigid_M, rigid_trig, rigid_Y
@@ -239,12 +239,12 @@ def law_initial_state(lp, xc, dxc, sig, w, wl):
     y1 from e(0); P_hat(0), d_hat(0) from the parameters; then eta(0) (which does
     not depend on y2) is evaluated and y2 set from it (RAC: from h0(0)).
     """
-    ll = law_layout(lp)
+    ll = py(law_layout_dims)(lp, int(lp[3]), int(lp[4]), int(lp[5]))
     n = ll.n
     npar = ll.n_par
     for i in range(n):
         sig[i] = w[wl.ref + i] - w[wl.meas + i]
-    filter_initial_state(n, ll.init1, lp, ll.B1, sig, 0, xc, 0)
+    py(filter_initial_state)(n, ll.init1, lp, ll.B1, sig, 0, xc, 0)
     for i in range(n):
         xc[n + i] = 0.0
     for j in range(npar):
@@ -253,9 +253,9 @@ def law_initial_state(lp, xc, dxc, sig, w, wl):
         xc[2 * n + npar + j] = lp[ll.d_hat0 + j]
     law_eval(lp, xc, 0, dxc, 0, sig, 0, w, wl)
     if ll.kind == RAOFTC:
-        filter_initial_state(n, ll.init2, lp, ll.B2, sig, n, xc, n)         # on eta(0)
+        py(filter_initial_state)(n, ll.init2, lp, ll.B2, sig, n, xc, n)         # on eta(0)
     else:
         for i in range(n):
             xc[i] = 0.0                                                      # RAC has no link filter
         if ll.h0dot == H0DOT_FILTER:
-            filter_initial_state(n, ll.init2, lp, ll.B2, sig, 2 * n, xc, n)  # on h0(0)
+            py(filter_initial_state)(n, ll.init2, lp, ll.B2, sig, 2 * n, xc, n)  # on h0(0)

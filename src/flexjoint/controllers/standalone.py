@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._jit import py
 from .._layout import work_layout
 from .laws import N_SIGNALS, SIGNALS, law_eval, law_initial_state, state_size
 
@@ -28,7 +29,7 @@ class Controller:
         self.n = plant.n
         self.n_par = int(self.kernel[4])
         self.full_state = bool(self.kernel[1])
-        self._wl = work_layout(self.n, self.n_par, int(self.kernel[5]))
+        self._wl = py(work_layout)(self.n, self.n_par, int(self.kernel[5]))
         self._w = np.zeros(self._wl.size)
         self.state = np.zeros(state_size(self.n, self.n_par))
         self.signals: dict = {}

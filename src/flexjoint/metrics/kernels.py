@@ -187,3 +187,15 @@ def _rms_tab_all(t, E, sample):
             v = (1.0 - w) * E[j, i] + w * E[j + 1, i]
             acc += v * v
     return math.sqrt(acc / (tN - t0))
+
+
+def compile_kernels() -> None:
+    """Compile (or load from the cache) :func:`table1_row` for the argument types that
+    single runs (metrics/table1.py) and batches pass it.  Run in a helper process by
+    :func:`flexjoint._jit.compile_in_background` while the main one compiles the engine."""
+    t = np.linspace(0.0, 1.0, 8)
+    E = np.zeros((8, 2))
+    U = np.zeros((8, 2))
+    vals = np.zeros(16)
+    codes = np.zeros(16, dtype=np.int64)
+    table1_row(t, E, U, np.ones(2), 0.05, 0.5, 0.7, 1e-3, vals, codes)

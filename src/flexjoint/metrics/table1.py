@@ -30,7 +30,7 @@ def table1_metrics(result, amplitude, settings: MetricSettings = MetricSettings(
     E = np.ascontiguousarray(result.e, dtype=float)
     U = np.ascontiguousarray(result.u, dtype=float)
     n = E.shape[1]
-    amp = np.ascontiguousarray(np.broadcast_to(np.asarray(amplitude, float), (n,)))
+    amp = np.array(np.broadcast_to(np.asarray(amplitude, float), (n,)))     # writable: the batch's types
     return row_to_dict(*compute_row(t, E, U, amp, settings), n)
 
 

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from .._jit import call_with_dims, njit
+from .._jit import call_with_dims, njit, py
 from .._layout import plant_layout, plant_layout_dims, work_layout
 from .._linalg import solve_spd
 from .rigid import rigid_Cv, rigid_G, rigid_M, rigid_potential, rigid_trig
@@ -92,7 +92,7 @@ class FlexibleJointPlant:
     def rhs(self, x, u, tau_d=None) -> np.ndarray:
         """dx/dt for one state (Python convenience around :func:`plant_rhs`)."""
         n = self.n
-        wl = work_layout(n, self.rigid.n_par, len(self.rigid.mc))
+        wl = py(work_layout)(n, self.rigid.n_par, len(self.rigid.mc))
         w = np.zeros(wl.size)
         w[wl.u:wl.u + n] = u
         if tau_d is not None:

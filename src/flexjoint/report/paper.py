@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._jit import compile_in_background, is_cached
+from ..metrics.kernels import table1_row
 from ..metrics.table1 import table1_metrics, to_jsonable
 from ..scenarios.paper import PAPER_CLAIMS, PAPER_TABLE1, PaperScenario
 from ..simulation.simulate import simulate
@@ -23,6 +25,8 @@ def run_paper(scenario: PaperScenario = PaperScenario(), progress=None) -> dict:
     base = scenario.scenario()
     plant, ref, dist, x0 = base.plant, base.reference, base.disturbance, base.x0
     amp = ref.peak_amplitude()
+    if not is_cached(table1_row):          # cold cache: compile the metrics beside the engine, on a second core
+        compile_in_background("flexjoint.metrics.kernels:compile_kernels")
     results, metrics, wall = {}, {}, {}
     ctrls = scenario.controllers()
     for k, (name, spec) in enumerate(ctrls.items()):

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .._jit import call_with_dims, njit
+from .._jit import call_with_dims, njit, py
 from .._layout import work_layout
 from ..controllers.laws import N_SIGNALS, law_initial_state, law_kernel, state_size
 from ..models.plant import plant_kernel
@@ -79,7 +79,7 @@ def dims(pp) -> tuple[int, int, int, int]:
 
 def work_size(pp) -> int:
     """Entries of the work space for the robot of packed plant ``pp``."""
-    return work_layout(*dims(pp)[1:]).size
+    return py(work_layout)(*dims(pp)[1:]).size
 
 
 @njit(inline=False)
@@ -181,10 +181,10 @@ def initial_controller_state(pp, lp, rp, x_plant0, t0: float = 0.0) -> np.ndarra
     """Controller state reset from the first measurement (q(0), theta(0) [, velocities])."""
     n = int(pp[1])
     n_par = int(lp[4])
-    wl = work_layout(n, n_par, int(pp[3]))
+    wl = py(work_layout)(n, n_par, int(pp[3]))
     w = np.zeros(wl.size)
     reference_eval(rp, t0, w, wl.ref)
-    load_measurement(int(lp[1]), n, np.ascontiguousarray(x_plant0, dtype=float), w, wl)
+    py(load_measurement)(int(lp[1]), n, np.ascontiguousarray(x_plant0, dtype=float), w, wl)
     xc = np.zeros(state_size(n, n_par))
     law_initial_state(lp, xc, np.zeros_like(xc), np.zeros(N_SIGNALS * n), w, wl)
     return xc

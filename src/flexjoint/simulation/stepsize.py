@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._jit import py
 from .._layout import work_layout
 from ..controllers.laws import N_SIGNALS
 from .engine import closed_loop_rhs, initial_controller_state
@@ -79,7 +80,7 @@ def closed_loop_jacobian(plant, controller, reference, disturbance=None, x0=None
     _, levels, dp = dist.kernel(max(t, 1e-9) * 2 + 1.0)
     xp0 = plant.rest_state(np.zeros(n)) if x0 is None else np.asarray(x0, float)
     x = np.concatenate([xp0, initial_controller_state(pp, lp, rp, xp0, t)])
-    wl = work_layout(n, int(lp[4]), int(lp[5]))
+    wl = py(work_layout)(n, int(lp[4]), int(lp[5]))
     w = np.zeros(wl.size)
     sig = np.zeros(N_SIGNALS * n)
     nx = x.size

@@ -122,6 +122,7 @@ def closed_loop_floquet(plant, controller, reference, *, settle: float = 3.0, dt
 def frozen_time_eigenvalues(plant, controller, reference, disturbance=None, *, T: float = 3.0, dt=None,
                             times=None) -> list[tuple[float, np.ndarray]]:
     """Eigenvalues of the closed-loop Jacobian at instants of a run (a heuristic, not a proof)."""
+    from .._jit import py
     from .._layout import work_layout
     from ..controllers.laws import N_SIGNALS
     from ..simulation.engine import closed_loop_rhs
@@ -131,7 +132,7 @@ def frozen_time_eigenvalues(plant, controller, reference, disturbance=None, *, T
     pp, lp, rp = plant.kernel(), controller.kernel(plant), reference.kernel()
     from ..simulation.disturbance import Disturbance
     _, levels, dp = (disturbance or Disturbance(n=plant.n)).kernel(T)
-    wl = work_layout(plant.n, int(lp[4]), int(lp[5]))
+    wl = py(work_layout)(plant.n, int(lp[4]), int(lp[5]))
     w = np.zeros(wl.size)
     sig = np.zeros(N_SIGNALS * plant.n)
     out = []

@@ -1,0 +1,73 @@
+"""The package's JIT plumbing: literal specialisation from Python, background compilation."""
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from flexjoint import RAOFTC
+from flexjoint._jit import call_with_dims, njit
+from flexjoint._layout import work_layout
+from flexjoint.controllers.laws import law_kernel
+from flexjoint.scenarios.paper import PaperScenario
+from flexjoint.simulation.engine import closed_loop_kernel, closed_loop_rhs, initial_controller_state
+
+
+@njit(nrt=False)
+def _sum_first(x, kind_, n_, n_par_, n_mc_):
+    s = 0.0
+    for i in range(n_ * n_par_ + kind_ + n_mc_):
+        s += x[i]
+    return s
+
+
+def test_call_with_dims_compiles_the_literal_values_and_keys_on_them():
+    x = np.arange(40.0)
+    assert call_with_dims(_sum_first, x, 0, 2, 5, 1) == sum(range(11))
+    assert call_with_dims(_sum_first, x, 1, 3, 4, 2) == sum(range(15))     # other values: other code
+    assert call_with_dims(_sum_first, x, 0, 2, 5, 1) == sum(range(11))
+    if hasattr(_sum_first, "signatures"):                                   # jitted: literal signatures only
+        assert len(_sum_first.signatures) == 2
+        assert all("Literal[int]" in str(s) for s in _sum_first.signatures)
+
+
+def test_python_and_engine_share_one_law_specialisation():
+    sc = PaperScenario()
+    plant, ref = sc.plant(), sc.reference()
+    pp, lp, rp = plant.kernel(), RAOFTC().kernel(plant), ref.kernel()
+    wl = work_layout(2, 5, 1)
+    xp = plant.rest_state(np.zeros(2))
+    x = np.concatenate([xp, initial_controller_state(pp, lp, rp, xp)])
+    x[0] += 0.01
+    dx = np.zeros_like(x)
+    _, levels, dp = sc.disturbance().kernel(3.0)
+    closed_loop_rhs(0.3, x, 0, pp, lp, rp, levels, dp, dx, 0, np.zeros(40), 0, np.zeros(wl.size), wl)
+    assert np.all(np.isfinite(dx)) and np.any(dx != 0)
+    if hasattr(law_kernel, "signatures"):
+        assert len(law_kernel.signatures) == 1, law_kernel.signatures     # no second, generic compile
+        assert len(closed_loop_kernel.signatures) == 1
+
+
+_BACKGROUND = textwrap.dedent("""
+    from flexjoint._jit import compile_in_background, is_cached
+    from flexjoint.metrics.kernels import table1_row
+    before = is_cached(table1_row)
+    p = compile_in_background("flexjoint.metrics.kernels:compile_kernels")
+    if p is None:
+        print("single-core")
+    else:
+        p.wait(timeout=120)
+        print(before, p.returncode, is_cached(table1_row))
+""")
+
+
+def test_compile_in_background_fills_the_cache(tmp_path):
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    env.pop("NUMBA_DISABLE_JIT", None)
+    out = subprocess.run([sys.executable, "-c", _BACKGROUND], env=env, capture_output=True, text=True, timeout=180)
+    assert out.returncode == 0, out.stderr
+    if out.stdout.strip() == "single-core":
+        pytest.skip("one core: compile_in_background does not start a helper")
+    assert out.stdout.split() == ["False", "0", "True"]
