@@ -94,6 +94,9 @@ def rhs_cost_ns(sc):
 
 
 def trig_cost_ns():
+    """This machine's unit costs (ns): cos; a sin and cos of one argument (LLVM pairs them into one
+    sincos call); a scalar flop in a dependent chain (latency); a scalar flop in 8 independent
+    chains (throughput)."""
     from numba import njit
     import math
 
@@ -105,6 +108,14 @@ def trig_cost_ns():
         return acc
 
     @njit
+    def f2(N, x):
+        acc = 0.0
+        for k in range(N):
+            v = x[k & 1023]
+            acc += math.sin(v) * math.cos(v)
+        return acc
+
+    @njit
     def g(N, x):
         acc = 1.0
         for k in range(N):
@@ -113,29 +124,55 @@ def trig_cost_ns():
 
     @njit
     def h(N, x):
-        a = b = c = d = 1.0                       # four independent chains: throughput-bound scalar flops
+        a = b = c = d = e = f_ = g_ = h_ = 1.0    # eight independent chains: throughput-bound scalar flops
         for k in range(N):
             v = x[k & 1023]
             a = a * 0.999999 + v
             b = b * 0.999998 + v
             c = c * 0.999997 + v
             d = d * 0.999996 + v
-        return a + b + c + d
+            e = e * 0.999995 + v
+            f_ = f_ * 0.999994 + v
+            g_ = g_ * 0.999993 + v
+            h_ = h_ * 0.999992 + v
+        return a + b + c + d + e + f_ + g_ + h_
     x = np.random.default_rng(0).random(1024)
-    f(10, x)
-    g(10, x)
-    h(10, x)
     N = 10_000_000
-    t0 = time.perf_counter()
-    f(N, x)
-    tc = (time.perf_counter() - t0) / N * 1e9
-    t0 = time.perf_counter()
-    g(N, x)
-    tf = (time.perf_counter() - t0) / N * 1e9 / 2    # two flops per iteration
-    t0 = time.perf_counter()
-    h(N, x)
-    tt = (time.perf_counter() - t0) / N * 1e9 / 8    # eight flops per iteration
-    return tc, tf, tt
+    out = []
+    for fn, flops in ((f, 1), (f2, 1), (g, 2), (h, 16)):
+        fn(10, x)
+        ts = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            fn(N, x)
+            ts.append((time.perf_counter() - t0) / N * 1e9 / flops)
+        out.append(min(ts))
+    return tuple(out)
+
+
+def rk4_step_ns(sc):
+    """ns per RK4 step of the paper loop (RA-OFTC, dt = 5e-4, 3 s, nothing recorded), median of 7."""
+    from flexjoint._jit import call_with_dims
+    from flexjoint.simulation.engine import (allocate_outputs, dims, initial_controller_state, n_records, rk4_core,
+                                             time_grid, work_size)
+    plant, ref, dist = sc.plant(), sc.reference(), sc.disturbance()
+    pp, lp, rp = plant.kernel(), RAOFTC().kernel(plant), ref.kernel()
+    xp = plant.rest_state(np.zeros(2))
+    x0 = np.concatenate([xp, initial_controller_state(pp, lp, rp, xp)])
+    bounds, steps = time_grid(3.0, 5e-4, dist.edges(3.0))
+    levels = np.array([dist.level(0.5 * (a + b)) for a, b in zip(bounds[:-1], bounds[1:])])
+    dp = np.concatenate(dist.sine_arrays())
+    PPs = np.ascontiguousarray(np.vstack([pp] * len(steps)))
+    N = int(steps.sum())
+    outs = allocate_outputs(n_records(N, 10 ** 9), x0.size, 2)
+    w, xt, kk, sig = np.zeros(work_size(pp)), np.empty(x0.size), np.empty(4 * x0.size), np.empty(40)
+    ts = []
+    for _ in range(8):
+        t0 = time.perf_counter()
+        call_with_dims(rk4_core, PPs, lp, rp, bounds, steps, levels, dp, x0.copy(), 10 ** 9, 1e6, *outs,
+                       w, xt, kk, sig, *dims(pp))
+        ts.append((time.perf_counter() - t0) / N * 1e9)
+    return statistics.median(ts[1:])
 
 
 def batch_runs(n_runs, seed=0):
@@ -238,9 +275,10 @@ def main(argv=None):
     cold = paper_process(cold=True)
     warm = statistics.median([paper_process(cold=False) for _ in range(3)])
 
-    say("right-hand side cost ...")
+    say("right-hand side and RK4 step cost ...")
     rhs_ns = rhs_cost_ns(sc)
-    cos_ns, flop_ns, flop_tp_ns = trig_cost_ns()
+    step_ns = rk4_step_ns(sc)
+    cos_ns, pair_ns, flop_ns, flop_tp_ns = trig_cost_ns()
 
     base = wb
     lines = []
@@ -265,19 +303,29 @@ def main(argv=None):
     lines.append(f"\nCost per run at {batch[-1][0]} runs over cost per run at {batch[0][0]}: {lin:.2f} "
                  "(1.00 is linear).\n")
     lines.append(f"(e) `flexjoint paper` as a process: cold (empty numba cache) {cold:.1f} s, warm {warm:.1f} s.\n")
-    lines.append("## One right-hand side against its arithmetic floor\n")
-    F, TR, SQ = 380, 12, 3
-    floor_lat = F * flop_ns + TR * cos_ns + SQ * 5.0
-    floor_tp = F * flop_tp_ns + TR * cos_ns + SQ * 5.0
-    lines.append(f"Measured: {rhs_ns:.0f} ns per closed-loop right-hand side (plant + RA-OFTC + reference), "
-                 f"{4 * rhs_ns / 1000:.2f} us per RK4 step.")
-    lines.append(f"Count (by hand, docs/performance-notes.md): about {F} floating-point operations, "
-                 f"{TR} sin/cos and {SQ} sqrt per right-hand side.")
-    lines.append(f"This machine: {cos_ns:.1f} ns per cos; {flop_ns:.2f} ns per flop in a dependent chain "
-                 f"(latency-bound), {flop_tp_ns:.2f} ns per flop in independent chains (throughput-bound).")
-    lines.append(f"Floor, latency-bound: {floor_lat:.0f} ns (we are at {rhs_ns / floor_lat:.2f} times it); "
-                 f"throughput-bound: {floor_tp:.0f} ns (we are at {rhs_ns / floor_tp:.2f} times it). The truth lies "
-                 "between: the law's arithmetic is partly parallel, partly a chain.\n")
+    lines.append("## One RK4 step against its arithmetic floor\n")
+    # per right-hand side, by hand (docs/performance-notes.md): 22 flops and 2 sin/cos pairs in the reference,
+    # 358 flops, 2 sin/cos pairs, 4 single cos and 3 sqrt in the plant and the law.  An RK4 step evaluates
+    # the right-hand side 4 times and the reference 3 times (stages 2 and 3 share their time).
+    F_REF, P_REF, F_REST, P_REST, C_REST, SQ = 22, 2, 358, 2, 4, 3
+    sqrt_ns = 2.0
+
+    def floor(flop):
+        return (3 * (F_REF * flop + P_REF * pair_ns) + 4 * (F_REST * flop + P_REST * pair_ns + C_REST * cos_ns
+                                                             + SQ * sqrt_ns))
+    floor_lat, floor_tp = floor(flop_ns), floor(flop_tp_ns)
+    lines.append(f"Measured: {step_ns:.0f} ns per RK4 step of the paper loop (RA-OFTC, recording off), "
+                 f"{step_ns / 4:.0f} ns per right-hand side; {rhs_ns:.0f} ns per right-hand side alone, "
+                 "in a compiled loop.")
+    lines.append(f"Count (by hand, docs/performance-notes.md), per RK4 step: 4 right-hand sides of "
+                 f"{F_REF + F_REST} flops, {2 * (P_REF + P_REST) + C_REST} sin/cos ({P_REF + P_REST} sin/cos pairs "
+                 f"of one argument and {C_REST} single cos) and {SQ} sqrt, less one reference evaluation "
+                 f"({F_REF} flops, {P_REF} pairs): stages 2 and 3 share their time.")
+    lines.append(f"This machine: {cos_ns:.1f} ns per cos, {pair_ns:.1f} ns per sin/cos pair, {sqrt_ns:.0f} ns per "
+                 f"sqrt (assumed); {flop_ns:.2f} ns per flop in a dependent chain (latency-bound), "
+                 f"{flop_tp_ns:.2f} ns per flop in eight independent chains (throughput-bound).")
+    lines.append(f"Floor per RK4 step, throughput-bound: {floor_tp:.0f} ns (we are at {step_ns / floor_tp:.2f} times "
+                 f"it); latency-bound: {floor_lat:.0f} ns ({step_ns / floor_lat:.2f} times).\n")
     # targets of the speed issue, measured
     a_auto = [r for r in rows if r[0].startswith("(a) flexjoint RK4, automatic")][0]
     a_fixed = [r for r in rows if r[0].startswith("(a) flexjoint RK4, dt = 1e-4")][0]
@@ -291,8 +339,8 @@ def main(argv=None):
                  f"error {best_a[2]:.1e}) | {'yes' if ra >= 1000 and best_a[2] <= 1e-6 else 'no'} |")
     rc = c_row[1] / best_a[1] if np.isfinite(c_row[1]) else float("nan")
     lines.append(f"| (a) >= 3000 x faster than (c) | {rc:.0f} x | {'yes' if rc >= 3000 else 'no'} |")
-    lines.append(f"| one RK4 step within 1.5 x the arithmetic floor | {rhs_ns / floor_tp:.2f} x (throughput floor), "
-                 f"{rhs_ns / floor_lat:.2f} x (latency floor) | {'yes' if rhs_ns / floor_tp <= 1.5 else 'no'} |")
+    lines.append(f"| one RK4 step within 1.5 x the arithmetic floor | {step_ns / floor_tp:.2f} x (throughput floor), "
+                 f"{step_ns / floor_lat:.2f} x (latency floor) | {'yes' if step_ns / floor_tp <= 1.5 else 'no'} |")
     lines.append(f"| (d) >= 2000 runs/s on 2 cores at dt = 5e-4, linear in N | {batch[-1][2]:.0f} runs/s, "
                  f"cost ratio {lin:.2f} | {'yes' if batch[-1][2] >= 2000 else 'no'} (linear: "
                  f"{'yes' if abs(lin - 1) < 0.15 else 'no'}) |")

@@ -100,7 +100,7 @@ def rk4_run(PPs, lp, rp, bounds, steps, levels, dp, x0, record_every, blowup,
     x = x0.copy()
     xt = np.empty(nx)
     kk = np.empty(4 * nx)
-    sig = np.empty(2 * nsig)          # stage 0 writes the recorded signals at 0, stages 1-3 at nsig
+    sig = np.empty(nsig)              # the signals of the stage being evaluated
     return rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
                     T_out, X_out, U_out, S_out, TAU_out, QD_out, w, xt, kk, sig, kind_, n_, n_par_, n_mc_)
 
@@ -119,9 +119,9 @@ def rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
     wl = work_layout(n_, n_par_, n_mc_)
     n = wl.n
     nx = x.shape[0]
-    nsig = S_out.shape[1]
     k = 0
     r = 0
+    until_record = 0                  # steps to the next recorded one (a countdown: no integer division per step)
     nseg = steps.shape[0]
     for seg in range(nseg):
         t0 = bounds[seg]
@@ -142,26 +142,32 @@ def rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
                     for i in range(nx):
                         xt[i] = x[i] + a * kk[o + i]
                 closed_loop_kernel(t + c * h, xt, seg, pp, lp, rp, levels, dp, kk, st * nx,
-                                   sig, 0 if st == 0 else nsig, w, st != 2, kind_, n_, n_par_, n_mc_)
+                                   sig, int(0), w, st != 2, kind_, n_, n_par_, n_mc_)
+                # Every stage writes its signals at sig[0:]: stage 0's are recorded before stage 1 runs.
+                # int(0), not 0: a literal 0 would make numba compile the law a second time, for it.
                 if st == 0:
-                    if final or k % record_every == 0:
+                    if final or until_record == 0:
                         _record(r, t, x, sig, w, wl, n, T_out, X_out, U_out, S_out, TAU_out, QD_out)
                         r += 1
+                        until_record = record_every
+                    until_record -= 1
                     if final:
                         break
             if final:
                 break
             h6 = h / 6.0
-            for i in range(nx):
-                x[i] += h6 * (kk[i] + 2.0 * kk[nx + i] + 2.0 * kk[2 * nx + i] + kk[3 * nx + i])
             k += 1
+            bad = -1
             for i in range(nx):
-                xi = x[i]
-                if not (abs(xi) < (blowup if i < 4 * n else math.inf)):
-                    T_out[r] = t + h            # the failing state, for the caller to show
-                    for ii in range(nx):
-                        X_out[r, ii] = x[ii]
-                    return STATUS_DIVERGED, k, i, r
+                xi = x[i] + h6 * (kk[i] + 2.0 * kk[nx + i] + 2.0 * kk[2 * nx + i] + kk[3 * nx + i])
+                x[i] = xi
+                if not (abs(xi) < (blowup if i < 4 * n else math.inf)) and bad < 0:
+                    bad = i
+            if bad >= 0:
+                T_out[r] = t + h                # the failing state, for the caller to show
+                for ii in range(nx):
+                    X_out[r, ii] = x[ii]
+                return STATUS_DIVERGED, k, bad, r
     return STATUS_OK, k, -1, r
 
 

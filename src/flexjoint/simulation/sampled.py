@@ -165,7 +165,8 @@ def sampled_run(PPs, lp, rp, bounds, steps, levels, dp, x0, every, delay, sens, 
             if k % every == 0 or final:
                 reference_eval(rp, t, w, wl.ref)
                 measure(int(lp[1]), n, x, sens, noise[min(s, noise.shape[0] - 1)], Ts, prev, w, wl)
-                law_kernel(lp, xc, 0, dxc, 0, sig, 0, w, kind_, n_, n_par_, n_mc_)
+                z = int(0)                         # an int64 0: a literal would compile the law again
+                law_kernel(lp, xc, z, dxc, z, sig, z, w, kind_, n_, n_par_, n_mc_)
                 for i in range(n):
                     ucmd = w[wl.u + i]
                     lim = act[i]
