@@ -23,7 +23,6 @@ import numpy as np
 from numba import prange
 
 from .._jit import call_with_dims, njit
-from ..controllers.laws import N_SIGNALS
 from ..metrics import kernels as mk
 from ..metrics.table1 import MetricSettings, metric_names
 from .disturbance import Disturbance
@@ -66,14 +65,13 @@ def batch_kernel(PP, LP, RP, bounds, steps, LEVELS, DP, X0, blowup, AMP, ms, dec
     for s_ in range(steps.shape[0]):
         total += steps[s_]
     R = (total - 1) + 2
-    nx = X0.shape[1]
     n = n_
     for b in prange(N):
         T_out = np.zeros(R)
-        X_out = np.zeros((R, nx))
+        X_out = np.zeros((R, n))          # q only: the metrics need e = q_d - q and u (8 times less memory)
         U_out = np.zeros((R, n))
-        S_out = np.zeros((R, N_SIGNALS * n))
-        TAU_out = np.zeros((R, n))
+        S_out = np.zeros((R, 0))
+        TAU_out = np.zeros((R, 0))
         QD_out = np.zeros((R, n))
         status, k, idx, r = rk4_run(PP[b], LP[b], RP[b], bounds, steps, LEVELS[b], DP[b], X0[b], 1, blowup,
                                     T_out, X_out, U_out, S_out, TAU_out, QD_out, kind_, n_, n_par_, n_mc_)

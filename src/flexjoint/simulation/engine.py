@@ -60,12 +60,16 @@ def closed_loop_kernel(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, in
 
 @njit(nrt=False)
 def _record(r, t, x, sig, w, wl, n, T_out, X_out, U_out, S_out, TAU_out, QD_out):
+    """Row r of the outputs.  Each output records as many leading entries as it has columns: the batch
+    engine keeps only q, u and q_d (X_out with n columns, S_out and TAU_out with none)."""
     T_out[r] = t
-    for i in range(x.shape[0]):
+    for i in range(X_out.shape[1]):
         X_out[r, i] = x[i]
-    for i in range(n):
+    for i in range(U_out.shape[1]):
         U_out[r, i] = w[wl.u + i]
+    for i in range(TAU_out.shape[1]):
         TAU_out[r, i] = w[wl.tau_d + i]
+    for i in range(QD_out.shape[1]):
         QD_out[r, i] = w[wl.ref + i]
     for i in range(S_out.shape[1]):
         S_out[r, i] = sig[i]
@@ -94,13 +98,12 @@ def rk4_run(PPs, lp, rp, bounds, steps, levels, dp, x0, record_every, blowup,
     robot's dimensions, literal ints from the caller (see :func:`rk4_core`).
     """
     nx = x0.shape[0]
-    nsig = S_out.shape[1]
     wl = work_layout(n_, n_par_, n_mc_)
     w = np.zeros(wl.size)
     x = x0.copy()
     xt = np.empty(nx)
     kk = np.empty(4 * nx)
-    sig = np.empty(nsig)              # the signals of the stage being evaluated
+    sig = np.empty(N_SIGNALS * n_)    # the signals of the stage being evaluated (S_out may keep fewer)
     return rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
                     T_out, X_out, U_out, S_out, TAU_out, QD_out, w, xt, kk, sig, kind_, n_, n_par_, n_mc_)
 
@@ -165,7 +168,7 @@ def rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
                     bad = i
             if bad >= 0:
                 T_out[r] = t + h                # the failing state, for the caller to show
-                for ii in range(nx):
+                for ii in range(X_out.shape[1]):
                     X_out[r, ii] = x[ii]
                 return STATUS_DIVERGED, k, bad, r
     return STATUS_OK, k, -1, r

@@ -100,7 +100,7 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
         status, k, idx, r = call_with_dims(
             rk4_core, PPs, lp, rp, bounds, steps, levels, dp, x0_full.copy(), int(record_every), float(blowup),
             T_out, X_out, U_out, S_out, TAU_out, QD_out, np.zeros(work_size(pp)), np.empty(x0_full.size),
-            np.empty(4 * x0_full.size), np.empty(S_out.shape[1]), *dims(pp))
+            np.empty(4 * x0_full.size), np.empty(len(SIGNALS) * n), *dims(pp))
     else:
         from .sampled import noise_samples, sampled_run
         every = sampled.check(float(dt), bounds)
