@@ -142,7 +142,7 @@ def trig_cost_ns():
     for fn, flops in ((f, 1), (f2, 1), (g, 2), (h, 16)):
         fn(10, x)
         ts = []
-        for _ in range(3):
+        for _ in range(5):
             t0 = time.perf_counter()
             fn(N, x)
             ts.append((time.perf_counter() - t0) / N * 1e9 / flops)
@@ -237,6 +237,8 @@ def main(argv=None):
     rows = []
     say = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
 
+    say("unit costs of this machine ...")
+    cos_ns, pair_ns, flop_ns, flop_tp_ns = trig_cost_ns()      # first, in a quiet process
     t_ref, q_ref, ref_wall = reference_solution(T)
     t_ref, uniq = np.unique(t_ref, return_index=True)
     q_ref = q_ref[uniq]
@@ -278,7 +280,6 @@ def main(argv=None):
     say("right-hand side and RK4 step cost ...")
     rhs_ns = rhs_cost_ns(sc)
     step_ns = rk4_step_ns(sc)
-    cos_ns, pair_ns, flop_ns, flop_tp_ns = trig_cost_ns()
 
     base = wb
     lines = []
