@@ -32,23 +32,12 @@ import pytest
 from flexjoint.controllers import RAC, RAOFTC, Controller
 from flexjoint.controllers.laws import N_SIGNALS, SIGNALS, law_eval
 from flexjoint.models import FlexibleJointPlant, two_link
-from flexjoint.simulation import (DivergenceError, Disturbance, Pulse, SimResult, section6_disturbance,
-                                  section6_reference, simulate)
+from flexjoint.simulation import DivergenceError, Disturbance, Pulse, SimResult, section6_disturbance, simulate
 from flexjoint.simulation.engine import initial_controller_state, time_grid
 from flexjoint.simulation.result import state_names
 from flexjoint._layout import work_layout
 
 ONLY_ENDS = 10 ** 9          # record_every that keeps only the first and the final rows
-
-
-@pytest.fixture(scope="module")
-def plant():
-    return FlexibleJointPlant(two_link(), K=1e4)
-
-
-@pytest.fixture(scope="module")
-def ref():
-    return section6_reference()
 
 
 def _rk4_step(f, t, x, h):

@@ -5,7 +5,6 @@ import sys
 import textwrap
 
 import numpy as np
-import pytest
 
 from flexjoint import RAOFTC
 from flexjoint._jit import call_with_dims, njit
@@ -54,12 +53,9 @@ _BACKGROUND = textwrap.dedent("""
     from flexjoint._jit import compile_in_background, is_cached
     from flexjoint.metrics.kernels import table1_row
     before = is_cached(table1_row)
-    p = compile_in_background("flexjoint.metrics.kernels:compile_kernels")
-    if p is None:
-        print("single-core")
-    else:
-        p.wait(timeout=120)
-        print(before, p.returncode, is_cached(table1_row))
+    p = compile_in_background("flexjoint.metrics.kernels:compile_kernels", min_cores=1)
+    p.wait(timeout=120)
+    print(before, p.returncode, is_cached(table1_row))
 """)
 
 
@@ -68,6 +64,4 @@ def test_compile_in_background_fills_the_cache(tmp_path):
     env.pop("NUMBA_DISABLE_JIT", None)
     out = subprocess.run([sys.executable, "-c", _BACKGROUND], env=env, capture_output=True, text=True, timeout=180)
     assert out.returncode == 0, out.stderr
-    if out.stdout.strip() == "single-core":
-        pytest.skip("one core: compile_in_background does not start a helper")
     assert out.stdout.split() == ["False", "0", "True"]

@@ -138,7 +138,7 @@ def is_cached(fn) -> bool:
     return any(Path(CACHE_DIR).rglob(f"{mod}.{py.__qualname__}-*.nbi"))
 
 
-def compile_in_background(target: str):
+def compile_in_background(target: str, min_cores: int = 2):
     """Start a helper process that runs ``target`` ('package.module:function'), which compiles
     kernels into the shared cache, while this process goes on compiling others.
 
@@ -146,18 +146,17 @@ def compile_in_background(target: str):
     independent kernels (the metrics) compile beside the engine on a second core.
     When this process reaches them it loads them from the cache if the helper has
     finished, else compiles them itself: the result is the same either way.  The
-    helper is stopped when this process exits.  Returns the Popen, or None.
+    helper is stopped when this process exits.  Returns the Popen, or None on a
+    machine with fewer than ``min_cores`` cores (the helper would only compete).
     """
     import atexit
     import subprocess
     import sys
-    if (os.cpu_count() or 1) < 2 or numba.config.DISABLE_JIT:
+    if (os.cpu_count() or 1) < min_cores or numba.config.DISABLE_JIT:
         return None
     mod, func = target.split(":")
-    env = dict(os.environ, NUMBA_CACHE_DIR=os.environ.get("NUMBA_CACHE_DIR", ""))
-    if not env["NUMBA_CACHE_DIR"]:
-        env.pop("NUMBA_CACHE_DIR")
-    proc = subprocess.Popen([sys.executable, "-c", f"import {mod} as m; m.{func}()"], env=env,
+    # the helper inherits the environment, so it computes the same cache folder (CACHE_DIR)
+    proc = subprocess.Popen([sys.executable, "-c", f"import {mod} as m; m.{func}()"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     atexit.register(lambda: proc.poll() is None and proc.kill())
     return proc

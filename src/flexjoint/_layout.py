@@ -210,5 +210,5 @@ def work_layout(n, n_par, n_mc):
     f = w2 + n
     tp = f + 3
     tl = tp + 4 * n
-    return WorkLayout(n, n_par, n_mc, u, tau_d, meas, ref, M, L, pa, pb, pc, pd, Mh, Mx, MJ, Y, de, qdh, qr_d, qr_dd, alpha, Cqr,
-                      Gh, CqG, deta, w1, w2, f, tp, tl, tl + 4 * n)
+    return WorkLayout(n, n_par, n_mc, u, tau_d, meas, ref, M, L, pa, pb, pc, pd, Mh, Mx, MJ, Y, de, qdh, qr_d,
+                      qr_dd, alpha, Cqr, Gh, CqG, deta, w1, w2, f, tp, tl, tl + 4 * n)

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 
 from .._jit import call_with_dims, njit, py
-
 from .._layout import LAW_L1, LAW_LAM_C, LAW_M1, LAW_SIGMA, law_layout_dims, work_layout
 from .._linalg import norm, sign, solve_spd
 from ..filters.differential import filter_derivative, filter_initial_state, filter_output

@@ -59,7 +59,7 @@ def closed_loop_kernel(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, in
 
 
 @njit(nrt=False)
-def _record(r, t, x, sig, w, wl, n, T_out, X_out, U_out, S_out, TAU_out, QD_out):
+def _record(r, t, x, sig, w, wl, T_out, X_out, U_out, S_out, TAU_out, QD_out):
     """Row r of the outputs.  Each output records as many leading entries as it has columns: the batch
     engine keeps only q, u and q_d (X_out with n columns, S_out and TAU_out with none)."""
     T_out[r] = t
@@ -150,7 +150,7 @@ def rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
                 # int(0), not 0: a literal 0 would make numba compile the law a second time, for it.
                 if st == 0:
                     if final or until_record == 0:
-                        _record(r, t, x, sig, w, wl, n, T_out, X_out, U_out, S_out, TAU_out, QD_out)
+                        _record(r, t, x, sig, w, wl, T_out, X_out, U_out, S_out, TAU_out, QD_out)
                         r += 1
                         until_record = record_every
                     until_record -= 1

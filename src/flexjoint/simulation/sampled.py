@@ -134,6 +134,7 @@ def sampled_run(PPs, lp, rp, bounds, steps, levels, dp, x0, every, delay, sens, 
     """
     wl = work_layout(n_, n_par_, n_mc_)
     n = wl.n
+    z = int(0)                        # an int64 zero offset: a literal 0 would compile the law a second time
     w = np.zeros(wl.size)
     nx = x0.shape[0]
     np_ = 4 * n
@@ -165,7 +166,6 @@ def sampled_run(PPs, lp, rp, bounds, steps, levels, dp, x0, every, delay, sens, 
             if k % every == 0 or final:
                 reference_eval(rp, t, w, wl.ref)
                 measure(int(lp[1]), n, x, sens, noise[min(s, noise.shape[0] - 1)], Ts, prev, w, wl)
-                z = int(0)                         # an int64 0: a literal would compile the law again
                 law_kernel(lp, xc, z, dxc, z, sig, z, w, kind_, n_, n_par_, n_mc_)
                 for i in range(n):
                     ucmd = w[wl.u + i]
@@ -188,7 +188,7 @@ def sampled_run(PPs, lp, rp, bounds, steps, levels, dp, x0, every, delay, sens, 
                     w[wl.u + i] = u_hold[i]
                 for i in range(nc):
                     x[np_ + i] = xc[i]
-                _record(r, t, x, sig, w, wl, n, T_out, X_out, U_out, S_out, TAU_out, QD_out)
+                _record(r, t, x, sig, w, wl, T_out, X_out, U_out, S_out, TAU_out, QD_out)
                 r += 1
             if final:
                 break
