@@ -81,7 +81,7 @@ def rhs_cost_ns(sc):
         for k in range(N):
             x[0] += 1e-12                       # defeat loop-invariant hoisting
             closed_loop_kernel(0.1 + 1e-7 * k, x, 0, pp, lp, rp, levels, dp, dx, 0, sig, 0, w, True,
-                               kind_, n_, n_par_, n_mc_)
+                               0, 1, 0, kind_, n_, n_par_, n_mc_)
     args = (x, pp, lp, rp, levels, dp, dx, sig, w, int(pp[0]), wl.n, wl.n_par, wl.n_mc)
     call_with_dims(loop, 10, *args)
     N = 200_000

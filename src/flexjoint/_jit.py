@@ -94,6 +94,18 @@ def call_with_dims(fn, *args):
     return call_literal(fn, args, (n - 4, n - 3, n - 2, n - 1))
 
 
+def call_kernel(fn, *args):
+    """Call a right-hand-side kernel (law_kernel, plant_kernel, closed_loop_kernel) from Python.
+
+    Their last seven arguments are (l, S, code, kind, n, n_par, n_mc): the lane
+    and the stride (0 and 1 for one run), the law's structural code (0: read
+    from the packed law) and the robot's dimensions; all but l are compiled in
+    as constants, as the engines pass them (see :func:`call_with_dims`).
+    """
+    n = len(args)
+    return call_literal(fn, args, tuple(range(n - 6, n)))
+
+
 def call_with_kind(fn, kind, *args):
     """Call the compiled kernel ``fn(kind, *args)`` from Python with the robot kind compiled in,
     as the engine's kernels call it (the rigid-body kernels of models/rigid.py)."""
@@ -104,6 +116,10 @@ def call_literal(fn, args, literal):
     """``fn(*args)`` with the arguments at positions ``literal`` (ints) compiled in as constants."""
     if not hasattr(fn, "compile"):                   # NUMBA_DISABLE_JIT=1
         return fn(*args)
+    code = fn.py_func.__code__
+    missing = code.co_argcount - len(args)
+    if missing > 0:                                  # trailing defaults (the stride S = 1): compile needs every type
+        args = (*args, *fn.py_func.__defaults__[-missing:])
     lits = tuple(int(args[i]) for i in literal)
     key = (fn, literal, lits, *map(_type_key, args))
     entry = _SPECIALISED.get(key)

@@ -6,12 +6,17 @@ array out of a tuple inside a numba kernel costs a reference-count round trip
 per access, which dominated the arithmetic (measured: 330 ns against 53 ns
 per plant right-hand side); flat arrays with offsets cost nothing.  When the
 dimensions are compile-time constants (see WorkLayout), so are the offsets.
+
+Lanes: the batch engine steps W runs at once, in SIMD lanes of one buffer
+(simulation/lanes.py), entry k of lane l at l + k W.  Every layout takes the
+stride S and the lane l (defaults 1 and 0: one run) and gives offsets l + row S;
+the kernels then read entry i of a block at offset + i S.
 """
 from __future__ import annotations
 
 from typing import NamedTuple
 
-from ._jit import njit
+from ._jit import njit, py
 
 
 class PlantLayout(NamedTuple):
@@ -37,9 +42,10 @@ def plant_layout(pp):
 
 
 @njit(nrt=False)
-def plant_layout_dims(pp, n, n_par, n_mc):
-    """plant_layout with the dimensions given (from a work layout, so that they can be compile-time constants)."""
-    kind = int(pp[0])
+def plant_layout_dims(pp, n, n_par, n_mc, S=1, l=0):
+    """plant_layout with the dimensions given (from a work layout, so that they can be compile-time constants);
+    offsets l + row S (lanes, see the module's docstring)."""
+    kind = int(pp[l])
     P = 4
     mc = P + n_par
     J = mc + n_mc
@@ -48,7 +54,8 @@ def plant_layout_dims(pp, n, n_par, n_mc):
     bv = D + n
     Fc = bv + n
     vc = Fc + n
-    return PlantLayout(kind, n, n_par, n_mc, P, mc, J, K, D, bv, Fc, vc, vc + n)
+    return PlantLayout(kind, n, n_par, n_mc, l + P * S, l + mc * S, l + J * S, l + K * S, l + D * S, l + bv * S,
+                       l + Fc * S, l + vc * S, vc + n)
 
 
 class LawLayout(NamedTuple):
@@ -83,6 +90,10 @@ class LawLayout(NamedTuple):
     P_hat0: int
     d_hat0: int
     P_true: int
+    lam_c: int    # offsets of the scalar gains lambda_c, m1, l1, sigma (header slots 12-15)
+    m1: int
+    l1: int
+    sigma: int
     size: int
 
 
@@ -103,9 +114,38 @@ def law_layout(lp):
     return law_layout_dims(lp, int(lp[3]), int(lp[4]), int(lp[5]))
 
 
+#: bits of a law's structural code (:func:`law_code`): the header switches that decide its control flow
+CODE_GIVEN = 1            # the code is given (else the kernels read the switches from the header)
+CODE_RAC = 2              # kind: RAC (else RA-OFTC)
+CODE_FULL_STATE = 4
+CODE_FAST_COMPUTED = 8
+CODE_READING_IMPL = 16
+CODE_REGRESSOR_STD = 32
+CODE_H0DOT_FILTER = 64
+CODE_COULOMB = 128        # the plant has motor Coulomb friction (some F_c != 0)
+
+
+def law_code(lp, pp) -> int:
+    """The structural code of packed law ``lp`` on packed plant ``pp``: a run's switches as one int.
+
+    The batch's lanes compile the kernels for it (a literal), so that their
+    control flow is the same in every lane and folds away; runs with equal
+    codes share one compilation.
+    """
+    pl = py(plant_layout)(pp)
+    return (CODE_GIVEN | CODE_RAC * int(lp[0]) | CODE_FULL_STATE * int(lp[1]) | CODE_FAST_COMPUTED * int(lp[6])
+            | CODE_READING_IMPL * int(lp[7]) | CODE_REGRESSOR_STD * int(lp[8]) | CODE_H0DOT_FILTER * int(lp[11])
+            | CODE_COULOMB * int(any(pp[pl.Fc + i] != 0.0 for i in range(pl.n))))
+
+
 @njit(nrt=False)
-def law_layout_dims(lp, n, n_par, n_mc):
-    """law_layout with the dimensions given (from a work layout, so that they can be compile-time constants)."""
+def law_layout_dims(lp, n, n_par, n_mc, S=1, l=0, code=0):
+    """law_layout with the dimensions given (from a work layout, so that they can be compile-time constants).
+
+    Offsets l + row S (lanes, see the module's docstring).  The switches (kind,
+    full_state, fast_gains, reading, regressor, h0dot) come from ``code`` when it
+    has CODE_GIVEN set (the lanes', a literal), else from the header.
+    """
     mc = 16
     J = mc + n_mc
     K = J + n
@@ -125,9 +165,26 @@ def law_layout_dims(lp, n, n_par, n_mc):
     P_hat0 = kv + n
     d_hat0 = P_hat0 + n_par
     P_true = d_hat0 + 3
-    return LawLayout(int(lp[0]), int(lp[1]), int(lp[2]), n, n_par, n_mc, int(lp[6]), int(lp[7]), int(lp[8]),
-                     int(lp[9]), int(lp[10]), int(lp[11]), mc, J, K, Lam, Ks, Gamma, Gamma_d, a, A1, B1, A2, B2,
-                     KP, KD, kp, kv, P_hat0, d_hat0, P_true, P_true + n_par)
+    if code & CODE_GIVEN:
+        kind = 1 if code & CODE_RAC else 0
+        full = 1 if code & CODE_FULL_STATE else 0
+        fast = 1 if code & CODE_FAST_COMPUTED else 0
+        reading = 1 if code & CODE_READING_IMPL else 0
+        regressor = 1 if code & CODE_REGRESSOR_STD else 0
+        h0dot = 1 if code & CODE_H0DOT_FILTER else 0
+    else:
+        kind = int(lp[l])
+        full = int(lp[l + S])
+        fast = int(lp[l + 6 * S])
+        reading = int(lp[l + 7 * S])
+        regressor = int(lp[l + 8 * S])
+        h0dot = int(lp[l + 11 * S])
+    return LawLayout(kind, full, int(lp[l + 2 * S]), n, n_par, n_mc, fast, reading, regressor,
+                     int(lp[l + 9 * S]), int(lp[l + 10 * S]), h0dot, l + mc * S, l + J * S, l + K * S, l + Lam * S,
+                     l + Ks * S, l + Gamma * S, l + Gamma_d * S, l + a * S, l + A1 * S, l + B1 * S, l + A2 * S,
+                     l + B2 * S, l + KP * S, l + KD * S, l + kp * S, l + kv * S, l + P_hat0 * S, l + d_hat0 * S,
+                     l + P_true * S, l + LAW_LAM_C * S, l + LAW_M1 * S, l + LAW_L1 * S, l + LAW_SIGMA * S,
+                     P_true + n_par)
 
 
 def law_block_sizes(n: int, n_par: int, n_mc: int) -> dict:
@@ -180,8 +237,11 @@ class WorkLayout(NamedTuple):
 
 
 @njit(nrt=False)
-def work_layout(n, n_par, n_mc):
-    """Offsets of the work space of a robot with n joints, n_par parameters and n_mc model constants."""
+def work_layout(n, n_par, n_mc, S=1, l=0):
+    """Offsets of the work space of a robot with n joints, n_par parameters and n_mc model constants.
+
+    Offsets l + row S (lanes, see the module's docstring); ``size`` counts rows.
+    """
     u = 0
     tau_d = u + n
     meas = tau_d + n
@@ -210,5 +270,8 @@ def work_layout(n, n_par, n_mc):
     f = w2 + n
     tp = f + 3
     tl = tp + 4 * n
-    return WorkLayout(n, n_par, n_mc, u, tau_d, meas, ref, M, L, pa, pb, pc, pd, Mh, Mx, MJ, Y, de, qdh, qr_d,
-                      qr_dd, alpha, Cqr, Gh, CqG, deta, w1, w2, f, tp, tl, tl + 4 * n)
+    return WorkLayout(n, n_par, n_mc, l + u * S, l + tau_d * S, l + meas * S, l + ref * S, l + M * S, l + L * S,
+                      l + pa * S, l + pb * S, l + pc * S, l + pd * S, l + Mh * S, l + Mx * S, l + MJ * S, l + Y * S,
+                      l + de * S, l + qdh * S, l + qr_d * S, l + qr_dd * S, l + alpha * S, l + Cqr * S, l + Gh * S,
+                      l + CqG * S, l + deta * S, l + w1 * S, l + w2 * S, l + f * S, l + tp * S, l + tl * S,
+                      tl + 4 * n)

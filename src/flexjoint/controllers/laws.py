@@ -18,8 +18,8 @@ reference at wl.ref (q_d, q_d', q_d''); u is written to wl.u.
 from __future__ import annotations
 
 
-from .._jit import call_with_dims, njit, py
-from .._layout import LAW_L1, LAW_LAM_C, LAW_M1, LAW_SIGMA, law_layout_dims, work_layout
+from .._jit import call_kernel, njit, py
+from .._layout import law_layout_dims, work_layout
 from .._linalg import norm, sign, solve_spd
 from ..filters.differential import filter_derivative, filter_initial_state, filter_output
 from ..models.rigid import rigid_Cv, rigid_G, rigid_M, rigid_trig, rigid_Y
@@ -56,177 +56,183 @@ def law_eval(lp, xc, xco, dxc, dxo, sig, so, w, wl):
     measurement; the engine hands them NaN to prove it.  From Python: calls
     :func:`law_kernel` compiled for the dimensions of the work layout ``wl``.
     """
-    call_with_dims(law_kernel, lp, xc, xco, dxc, dxo, sig, so, w, int(lp[2]), wl.n, wl.n_par, wl.n_mc)
+    call_kernel(law_kernel, lp, xc, xco, dxc, dxo, sig, so, w, 0, 1, 0, int(lp[2]), wl.n, wl.n_par, wl.n_mc)
 
 
 @njit(nrt=False)
-def law_kernel(lp, xc, xco, dxc, dxo, sig, so, w, kind_, n_, n_par_, n_mc_):
+def law_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind_, n_, n_par_, n_mc_):
     """The law (see :func:`law_eval`) for a robot of kind kind_ with n_ joints, n_par_ parameters, n_mc_ constants.
 
     The engine passes the dimensions as literal ints, so numba compiles this
     kernel for them: unrolled n-loops, constant offsets (measured 1.6 times
     faster than with run-time dimensions).  From Python use :func:`law_eval`.
+    Lanes (flexjoint/_layout.py): entry k of every array at l + k S_, xco, dxo
+    and so counted in rows; a single run has l = 0, S_ = 1.  code_: the law's
+    switches as a literal (_layout.law_code), or 0 to read them from lp.
     """
-    wl = work_layout(n_, n_par_, n_mc_)
-    ll = law_layout_dims(lp, n_, n_par_, n_mc_)
+    S = S_
+    wl = work_layout(n_, n_par_, n_mc_, S, l)
+    ll = law_layout_dims(lp, n_, n_par_, n_mc_, S, l, code_)
     n = ll.n
     npar = ll.n_par
     kind = kind_                 # the robot kind (literal): the rigid-body dispatch folds away
-    lam_c = lp[LAW_LAM_C]
-    l1 = lp[LAW_L1]
-    m1 = lp[LAW_M1]
+    lam_c = lp[ll.lam_c]
+    l1 = lp[ll.l1]
+    m1 = lp[ll.m1]
     raoftc = ll.kind == RAOFTC
     # offsets: measurement, reference, controller state, signals
     mq = wl.meas
-    mth = wl.meas + n
-    mqd = wl.meas + 2 * n
-    mthd = wl.meas + 3 * n
+    mth = wl.meas + n * S
+    mqd = wl.meas + 2 * n * S
+    mthd = wl.meas + 3 * n * S
     rq = wl.ref
-    rqd = wl.ref + n
-    rqdd = wl.ref + 2 * n
-    y1 = xco
-    y2 = xco + n
-    Ph = xco + 2 * n
-    dh = xco + 2 * n + npar
-    S_s, S_eta, S_h0, S_us, S_uf = so, so + n, so + 2 * n, so + 3 * n, so + 4 * n
-    S_v1, S_v2, S_e, S_Z, S_Phi = so + 5 * n, so + 6 * n, so + 7 * n, so + 8 * n, so + 9 * n
+    rqd = wl.ref + n * S
+    rqdd = wl.ref + 2 * n * S
+    y1 = l + xco * S
+    y2 = y1 + n * S
+    Ph = y1 + 2 * n * S
+    dh = y1 + (2 * n + npar) * S
+    dxb = l + dxo * S
+    sb = l + so * S
+    S_s, S_eta, S_h0, S_us, S_uf = sb, sb + n * S, sb + 2 * n * S, sb + 3 * n * S, sb + 4 * n * S
+    S_v1, S_v2, S_e, S_Z, S_Phi = sb + 5 * n * S, sb + 6 * n * S, sb + 7 * n * S, sb + 8 * n * S, sb + 9 * n * S
 
     for i in range(n):
-        sig[S_e + i] = w[rq + i] - w[mq + i]                                 # e = q_d - q
-        sig[S_Z + i] = lp[ll.K + i] * (w[mth + i] - w[mq + i])               # eq. (3)
+        sig[S_e + i * S] = w[rq + i * S] - w[mq + i * S]                                 # e = q_d - q
+        sig[S_Z + i * S] = lp[ll.K + i * S] * (w[mth + i * S] - w[mq + i * S])               # eq. (3)
     if raoftc:
-        filter_output(n, xc, y1, lp, ll.B1, sig, S_e, sig, S_v1)            # eqs. (21), (38): v1 ~ e'
+        filter_output(n, xc, y1, lp, ll.B1, sig, S_e, sig, S_v1, S)            # eqs. (21), (38): v1 ~ e'
         for i in range(n):
-            w[wl.de + i] = sig[S_v1 + i]
+            w[wl.de + i * S] = sig[S_v1 + i * S]
     else:
         for i in range(n):
-            w[wl.de + i] = w[rqd + i] - w[mqd + i]                           # RAC: measured e'
-            sig[S_v1 + i] = w[wl.de + i]
+            w[wl.de + i * S] = w[rqd + i * S] - w[mqd + i * S]                           # RAC: measured e'
+            sig[S_v1 + i * S] = w[wl.de + i * S]
     for i in range(n):
-        de_i = w[wl.de + i]
-        lam = lp[ll.Lam + i]
-        w[wl.qdh + i] = w[rqd + i] - de_i                                    # q' = q_d' - e'
-        w[wl.qr_d + i] = w[rqd + i] + lam * sig[S_e + i]                     # eq. (28)
-        w[wl.qr_dd + i] = w[rqdd + i] + lam * de_i                           # eq. (29)
-        sig[S_s + i] = de_i + lam * sig[S_e + i]                             # eq. (30)
+        de_i = w[wl.de + i * S]
+        lam = lp[ll.Lam + i * S]
+        w[wl.qdh + i * S] = w[rqd + i * S] - de_i                                    # q' = q_d' - e'
+        w[wl.qr_d + i * S] = w[rqd + i * S] + lam * sig[S_e + i * S]                     # eq. (28)
+        w[wl.qr_dd + i * S] = w[rqdd + i * S] + lam * de_i                           # eq. (29)
+        sig[S_s + i * S] = de_i + lam * sig[S_e + i * S]                             # eq. (30)
     f0 = 1.0                                                                 # eq. (23)
-    f1 = norm(n, sig, S_e)
-    f2 = norm(n, w, wl.de)
+    f1 = norm(n, sig, S_e, S)
+    f2 = norm(n, w, wl.de, S)
     w[wl.f] = f0
-    w[wl.f + 1] = f1
-    w[wl.f + 2] = f2
-    ns = norm(n, sig, S_s)
-    dTf = xc[dh] * f0 + xc[dh + 1] * f1 + xc[dh + 2] * f2
+    w[wl.f + S] = f1
+    w[wl.f + 2 * S] = f2
+    ns = norm(n, sig, S_s, S)
+    dTf = xc[dh] * f0 + xc[dh + S] * f1 + xc[dh + 2 * S] * f2
 
     if raoftc:                                                               # eqs. (34), (35)
         M1 = m1 / l1                                                         # m1 = M1 l1
         for i in range(n):
             if ns > l1:
-                sig[S_Phi + i] = dTf / m1 * (m1 * sign(sig[S_s + i]))
+                sig[S_Phi + i * S] = dTf / m1 * (m1 * sign(sig[S_s + i * S]))
             else:
-                sig[S_Phi + i] = dTf / M1 * (M1 * sig[S_s + i])
+                sig[S_Phi + i * S] = dTf / M1 * (M1 * sig[S_s + i * S])
     else:
         for i in range(n):
-            sig[S_Phi + i] = dTf * sign(sig[S_s + i])                        # eq. (67)
+            sig[S_Phi + i * S] = dTf * sign(sig[S_s + i * S])                        # eq. (67)
 
-    rigid_trig(kind, w, mq, w, wl.tl)                                        # cos, sin of measured q
-    rigid_M(kind, xc, Ph, w, wl.tl, w, wl.Mh)                                # M_hat
+    rigid_trig(kind, w, mq, w, wl.tl, S)                                        # cos, sin of measured q
+    rigid_M(kind, xc, Ph, w, wl.tl, w, wl.Mh, S)                                # M_hat
     for i in range(n):
         for j in range(n):
-            w[wl.MJ + i * n + j] = w[wl.Mh + i * n + j]
-        w[wl.MJ + i * n + i] += lp[ll.J + i]                                 # M_hat + J
-    rigid_Cv(kind, xc, Ph, w, wl.tl, w, wl.qdh, w, wl.qr_d, w, wl.Cqr)       # C_hat q_r'
-    rigid_G(kind, xc, Ph, lp, ll.mc, w, wl.tl, w, wl.Gh)                     # G_hat
+            w[wl.MJ + (i * n + j) * S] = w[wl.Mh + (i * n + j) * S]
+        w[wl.MJ + (i * n + i) * S] += lp[ll.J + i * S]                                 # M_hat + J
+    rigid_Cv(kind, xc, Ph, w, wl.tl, w, wl.qdh, w, wl.qr_d, w, wl.Cqr, S)       # C_hat q_r'
+    rigid_G(kind, xc, Ph, lp, ll.mc, w, wl.tl, w, wl.Gh, S)                     # G_hat
 
     if raoftc:                                                               # eq. (33)
         for i in range(n):
-            w[wl.alpha + i] = w[wl.qr_dd + i] + lam_c * sig[S_s + i]        # q_r'' + lambda_c s
+            w[wl.alpha + i * S] = w[wl.qr_dd + i * S] + lam_c * sig[S_s + i * S]        # q_r'' + lambda_c s
         if ll.reading == READING_PAPER:
-            rigid_M(kind, lp, ll.P_true, w, wl.tl, w, wl.Mx)                 # K = lc (M + J) - Ks, TRUE M
+            rigid_M(kind, lp, ll.P_true, w, wl.tl, w, wl.Mx, S)                 # K = lc (M + J) - Ks, TRUE M
         else:
             for k in range(n * n):
-                w[wl.Mx + k] = w[wl.Mh + k]                                  # K = lc (M_hat + J) - Ks
+                w[wl.Mx + k * S] = w[wl.Mh + k * S]                                  # K = lc (M_hat + J) - Ks
         for i in range(n):
-            acc = w[wl.Cqr + i] + w[wl.Gh + i] + sig[S_Phi + i]
+            acc = w[wl.Cqr + i * S] + w[wl.Gh + i * S] + sig[S_Phi + i * S]
             for j in range(n):
-                Kij = lam_c * w[wl.Mx + i * n + j]
+                Kij = lam_c * w[wl.Mx + (i * n + j) * S]
                 if i == j:
-                    Kij += lam_c * lp[ll.J + i] - lp[ll.Ks + i]
-                acc += w[wl.MJ + i * n + j] * w[wl.alpha + j] - Kij * sig[S_s + j]
-            sig[S_us + i] = acc
+                    Kij += lam_c * lp[ll.J + i * S] - lp[ll.Ks + i * S]
+                acc += w[wl.MJ + (i * n + j) * S] * w[wl.alpha + j * S] - Kij * sig[S_s + j * S]
+            sig[S_us + i * S] = acc
     else:                                                                    # eq. (66), M_hat read as M_hat + J
         for i in range(n):
-            acc = w[wl.Cqr + i] + w[wl.Gh + i] + lp[ll.Ks + i] * sig[S_s + i] + sig[S_Phi + i]
+            acc = w[wl.Cqr + i * S] + w[wl.Gh + i * S] + lp[ll.Ks + i * S] * sig[S_s + i * S] + sig[S_Phi + i * S]
             for j in range(n):
-                acc += w[wl.MJ + i * n + j] * w[wl.qr_dd + j]
-            sig[S_us + i] = acc
+                acc += w[wl.MJ + (i * n + j) * S] * w[wl.qr_dd + j * S]
+            sig[S_us + i * S] = acc
 
-    rigid_Cv(kind, xc, Ph, w, wl.tl, w, wl.qdh, w, wl.qdh, w, wl.CqG)        # C_hat q'
+    rigid_Cv(kind, xc, Ph, w, wl.tl, w, wl.qdh, w, wl.qdh, w, wl.CqG, S)        # C_hat q'
     for i in range(n):
-        w[wl.CqG + i] += w[wl.Gh + i]
+        w[wl.CqG + i * S] += w[wl.Gh + i * S]
     h0_kernel(n, w, wl.Mh, wl.MJ, lp, ll.J, sig, S_us, w, wl.CqG, sig, S_h0,
-              wl.w1, wl.w2, wl.L)                                            # eq. (13), mu = 0
+              wl.w1, wl.w2, wl.L, S)                                            # eq. (13), mu = 0
     for i in range(n):
-        sig[S_eta + i] = sig[S_h0 + i] - sig[S_Z + i]                        # eq. (14)
+        sig[S_eta + i * S] = sig[S_h0 + i * S] - sig[S_Z + i * S]                        # eq. (14)
     if raoftc:
-        filter_output(n, xc, y2, lp, ll.B2, sig, S_eta, sig, S_v2)          # eqs. (21), (41): v2 ~ eta'
+        filter_output(n, xc, y2, lp, ll.B2, sig, S_eta, sig, S_v2, S)          # eqs. (21), (41): v2 ~ eta'
         for i in range(n):
-            w[wl.deta + i] = sig[S_v2 + i]
+            w[wl.deta + i * S] = sig[S_v2 + i * S]
     elif ll.h0dot == H0DOT_FILTER:
-        filter_output(n, xc, y2, lp, ll.B2, sig, S_h0, sig, S_v2)           # v2 ~ h0' by (19)-(21)
+        filter_output(n, xc, y2, lp, ll.B2, sig, S_h0, sig, S_v2, S)           # v2 ~ h0' by (19)-(21)
         for i in range(n):
-            w[wl.deta + i] = sig[S_v2 + i] - lp[ll.K + i] * (w[mthd + i] - w[mqd + i])  # eta' = h0' - Z'
-            sig[S_v2 + i] = w[wl.deta + i]
+            w[wl.deta + i * S] = sig[S_v2 + i * S] - lp[ll.K + i * S] * (w[mthd + i * S] - w[mqd + i * S])  # eta' = h0' - Z'
+            sig[S_v2 + i * S] = w[wl.deta + i * S]
     else:
         for i in range(n):
-            w[wl.deta + i] = -lp[ll.K + i] * (w[mthd + i] - w[mqd + i])     # h0' = 0: eta' = -Z'
-            sig[S_v2 + i] = w[wl.deta + i]
+            w[wl.deta + i * S] = -lp[ll.K + i * S] * (w[mthd + i * S] - w[mqd + i * S])     # h0' = 0: eta' = -Z'
+            sig[S_v2 + i * S] = w[wl.deta + i * S]
 
     if ll.fast_gains == FAST_CONSTANT:                                       # eq. (40) / (69), section-6 gains
         for i in range(n):
-            sig[S_uf + i] = lp[ll.KP + i] * sig[S_eta + i] + lp[ll.KD + i] * w[wl.deta + i]
+            sig[S_uf + i * S] = lp[ll.KP + i * S] * sig[S_eta + i * S] + lp[ll.KD + i * S] * w[wl.deta + i * S]
     else:                                                                    # eq. (40), K_P from M_hat(q)
-        solve_spd(n, w, wl.Mh, sig, S_eta, w, wl.w1, w, wl.L)                # M_hat^-1 eta
+        solve_spd(n, w, wl.Mh, sig, S_eta, w, wl.w1, w, wl.L, S)                # M_hat^-1 eta
         for i in range(n):
-            Jmu = lp[ll.J + i] / lp[ll.K + i]                                # J mu, mu_i = 1 / K_i
-            sig[S_uf + i] = (Jmu * lp[ll.kp + i] * sig[S_eta + i] - sig[S_eta + i]
-                             - lp[ll.J + i] * w[wl.w1 + i] + Jmu * lp[ll.kv + i] * w[wl.deta + i])
+            Jmu = lp[ll.J + i * S] / lp[ll.K + i * S]                                # J mu, mu_i = 1 / K_i
+            sig[S_uf + i * S] = (Jmu * lp[ll.kp + i * S] * sig[S_eta + i * S] - sig[S_eta + i * S]
+                             - lp[ll.J + i * S] * w[wl.w1 + i * S] + Jmu * lp[ll.kv + i * S] * w[wl.deta + i * S])
     for i in range(n):
-        w[wl.u + i] = sig[S_us + i] + sig[S_uf + i]                          # u = u_s + u_f, eqs. (12), (16)
+        w[wl.u + i * S] = sig[S_us + i * S] + sig[S_uf + i * S]                          # u = u_s + u_f, eqs. (12), (16)
 
     # ---- controller-state derivatives
     if raoftc:
-        filter_derivative(n, xc, y1, lp, ll.A1, lp, ll.B1, sig, S_e, dxc, dxo)          # eq. (20) for (38)
-        filter_derivative(n, xc, y2, lp, ll.A2, lp, ll.B2, sig, S_eta, dxc, dxo + n)    # eq. (20) for (41)
+        filter_derivative(n, xc, y1, lp, ll.A1, lp, ll.B1, sig, S_e, dxc, dxb, S)          # eq. (20) for (38)
+        filter_derivative(n, xc, y2, lp, ll.A2, lp, ll.B2, sig, S_eta, dxc, dxb + n * S, S)    # eq. (20) for (41)
     else:
         for i in range(2 * n):
-            dxc[dxo + i] = 0.0
+            dxc[dxb + i * S] = 0.0
         if ll.h0dot == H0DOT_FILTER:
-            filter_derivative(n, xc, y2, lp, ll.A2, lp, ll.B2, sig, S_h0, dxc, dxo + n)  # eq. (20) on h0
+            filter_derivative(n, xc, y2, lp, ll.A2, lp, ll.B2, sig, S_h0, dxc, dxb + n * S, S)  # eq. (20) on h0
     for i in range(n):
         if ll.regressor == REGRESSOR_IMPROVED:
-            w[wl.alpha + i] = w[wl.qr_dd + i] + lam_c * sig[S_s + i]         # Y(q, q', q_r', q_r'' + lc s), (31)
+            w[wl.alpha + i * S] = w[wl.qr_dd + i * S] + lam_c * sig[S_s + i * S]         # Y(q, q', q_r', q_r'' + lc s), (31)
         else:
-            w[wl.alpha + i] = w[wl.qr_dd + i]                                # Y(q, q', q_r', q_r''), Slotine-Li
-    rigid_Y(kind, lp, ll.mc, w, wl.tl, w, wl.qdh, w, wl.qr_d, w, wl.alpha, w, wl.Y)
-    o = dxo + 2 * n
-    sigma = lp[LAW_SIGMA]
+            w[wl.alpha + i * S] = w[wl.qr_dd + i * S]                                # Y(q, q', q_r', q_r''), Slotine-Li
+    rigid_Y(kind, lp, ll.mc, w, wl.tl, w, wl.qdh, w, wl.qr_d, w, wl.alpha, w, wl.Y, S)
+    o = dxb + 2 * n * S
+    sigma = lp[ll.sigma]
     for j in range(npar):
         YTs = 0.0
         for i in range(n):
-            YTs += w[wl.Y + i * npar + j] * sig[S_s + i]                     # Y^T s (erratum of (36))
+            YTs += w[wl.Y + (i * npar + j) * S] * sig[S_s + i * S]                     # Y^T s (erratum of (36))
         if raoftc and ll.reading == READING_PAPER:
-            dxc[o + j] = YTs / lp[ll.Gamma + j] + (lp[ll.P_true + j] - xc[Ph + j])           # (36) as printed
+            dxc[o + j * S] = YTs / lp[ll.Gamma + j * S] + (lp[ll.P_true + j * S] - xc[Ph + j * S])           # (36) as printed
         elif raoftc:
-            dxc[o + j] = (YTs - sigma * (xc[Ph + j] - lp[ll.P_hat0 + j])) / lp[ll.Gamma + j]  # (36) implementable
+            dxc[o + j * S] = (YTs - sigma * (xc[Ph + j * S] - lp[ll.P_hat0 + j * S])) / lp[ll.Gamma + j * S]  # (36) implementable
         else:
-            dxc[o + j] = YTs / lp[ll.Gamma + j]                              # eq. (68)
-    o = dxo + 2 * n + npar
+            dxc[o + j * S] = YTs / lp[ll.Gamma + j * S]                              # eq. (68)
+    o = dxb + (2 * n + npar) * S
     for j in range(3):
         if raoftc and ns > l1:
-            dxc[o + j] = (w[wl.f + j] * ns - lp[ll.a + j] * xc[dh + j]) / lp[ll.Gamma_d + j]       # (37), d -> d_hat
+            dxc[o + j * S] = (w[wl.f + j * S] * ns - lp[ll.a + j * S] * xc[dh + j * S]) / lp[ll.Gamma_d + j * S]       # (37), d -> d_hat
         else:
-            dxc[o + j] = (w[wl.f + j] * ns * ns - lp[ll.a + j] * xc[dh + j]) / lp[ll.Gamma_d + j]  # (37) / (68)
+            dxc[o + j * S] = (w[wl.f + j * S] * ns * ns - lp[ll.a + j * S] * xc[dh + j * S]) / lp[ll.Gamma_d + j * S]  # (37) / (68)
 
 
 def law_initial_state(lp, xc, dxc, sig, w, wl):

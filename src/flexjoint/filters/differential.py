@@ -22,18 +22,18 @@ INIT_CODES = {"bumpless": INIT_BUMPLESS, "zero": INIT_ZERO}
 
 
 @njit(nrt=False)
-def filter_output(n, y, yo, B, Bo, xbar, xo, out, oo):
-    """v = y + B xbar, eq. (21) (A, B diagonal, stored as vectors at offsets)."""
+def filter_output(n, y, yo, B, Bo, xbar, xo, out, oo, S=1):
+    """v = y + B xbar, eq. (21) (A, B diagonal, stored as vectors at offsets; entry k at offset + k S)."""
     for i in range(n):
-        out[oo + i] = y[yo + i] + B[Bo + i] * xbar[xo + i]
+        out[oo + i * S] = y[yo + i * S] + B[Bo + i * S] * xbar[xo + i * S]
 
 
 @njit(nrt=False)
-def filter_derivative(n, y, yo, A, Ao, B, Bo, xbar, xo, out, oo):
+def filter_derivative(n, y, yo, A, Ao, B, Bo, xbar, xo, out, oo, S=1):
     """y' = -A y - A B xbar, eq. (20)."""
     for i in range(n):
-        a = A[Ao + i]
-        out[oo + i] = -a * y[yo + i] - a * B[Bo + i] * xbar[xo + i]
+        a = A[Ao + i * S]
+        out[oo + i * S] = -a * y[yo + i * S] - a * B[Bo + i * S] * xbar[xo + i * S]
 
 
 @njit(nrt=False)

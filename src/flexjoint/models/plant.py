@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 
-from .._jit import call_with_dims, njit, py
-from .._layout import plant_layout, plant_layout_dims, work_layout
+from .._jit import call_kernel, njit, py
+from .._layout import CODE_COULOMB, CODE_GIVEN, plant_layout, plant_layout_dims, work_layout
 from .._linalg import solve_spd
 from .rigid import rigid_Cv, rigid_G, rigid_M, rigid_potential, rigid_trig
 from .two_link import RigidModel
@@ -121,38 +121,44 @@ class FlexibleJointPlant:
 
 def plant_rhs(pp, x, dx, do, w, wl):
     """Right-hand side of eqs. (1)-(3) and (22) -> dx[do:do + 4n], from Python (see :func:`plant_kernel`)."""
-    call_with_dims(plant_kernel, pp, x, dx, do, w, int(pp[0]), wl.n, wl.n_par, wl.n_mc)
+    call_kernel(plant_kernel, pp, x, dx, do, w, 0, 1, 0, int(pp[0]), wl.n, wl.n_par, wl.n_mc)
 
 
 @njit(nrt=False)
-def plant_kernel(pp, x, dx, do, w, kind_, n_, n_par_, n_mc_):
+def plant_kernel(pp, x, dx, do, w, l, S_, code_, kind_, n_, n_par_, n_mc_):
     """Right-hand side of eqs. (1)-(3) with w = -tau_d (22); writes dx[do:do + 4n].
 
     q'' = M^-1 (Z + tau_d - C q' - G),  theta'' = J^-1 (u - Z - f),  Z = K (theta - q).
     Realism options (0 by default, so the printed model is unchanged): joint
     damping adds D (theta' - q') to Z; motor friction f = b_v theta' + F_c tanh(theta' / v_c).
-    x = (q, theta, q', theta') at offset 0; u and tau_d are read from the work space w.
+    x = (q, theta, q', theta') at row 0; u and tau_d are read from the work space w.
     Compiled for the dimensions given (literal ints from the engine, or :func:`plant_rhs`).
+    Lanes (flexjoint/_layout.py): entry k at l + k S_, ``do`` in rows; code_ as
+    law_kernel's (its CODE_COULOMB bit says whether any F_c != 0).
     """
-    wl = work_layout(n_, n_par_, n_mc_)
-    pl = plant_layout_dims(pp, n_, n_par_, n_mc_)
+    S = S_
+    wl = work_layout(n_, n_par_, n_mc_, S, l)
+    pl = plant_layout_dims(pp, n_, n_par_, n_mc_, S, l)
     n = pl.n
-    rigid_trig(kind_, x, 0, w, wl.tp)                                    # cos, sin of q
-    rigid_M(kind_, pp, pl.P, w, wl.tp, w, wl.M)                          # M(q)
-    rigid_Cv(kind_, pp, pl.P, w, wl.tp, x, 2 * n, x, 2 * n, w, wl.pa)    # C(q, q') q'
-    rigid_G(kind_, pp, pl.P, pp, pl.mc, w, wl.tp, w, wl.pb)              # G(q)
+    db = l + do * S
+    coulomb = (code_ & CODE_COULOMB) != 0 or (code_ & CODE_GIVEN) == 0
+    rigid_trig(kind_, x, l, w, wl.tp, S)                                          # cos, sin of q
+    rigid_M(kind_, pp, pl.P, w, wl.tp, w, wl.M, S)                                # M(q)
+    rigid_Cv(kind_, pp, pl.P, w, wl.tp, x, l + 2 * n * S, x, l + 2 * n * S, w, wl.pa, S)  # C(q, q') q'
+    rigid_G(kind_, pp, pl.P, pp, pl.mc, w, wl.tp, w, wl.pb, S)                    # G(q)
     for i in range(n):
-        thd = x[3 * n + i]
-        Z = pp[pl.K + i] * (x[n + i] - x[i])                               # eq. (3)
-        Z += pp[pl.D + i] * (thd - x[2 * n + i])                           # joint damping (option)
-        fric = pp[pl.bv + i] * thd                                         # motor friction (option)
-        if pp[pl.Fc + i] != 0.0:
-            fric += pp[pl.Fc + i] * math.tanh(thd / pp[pl.vc + i])
-        w[wl.pc + i] = Z + w[wl.tau_d + i] - w[wl.pa + i] - w[wl.pb + i]    # eq. (22), w = -tau_d
-        dx[do + i] = x[2 * n + i]
-        dx[do + n + i] = thd
-        dx[do + 3 * n + i] = (w[wl.u + i] - Z - fric) / pp[pl.J + i]       # eq. (2)
-    solve_spd(n, w, wl.M, w, wl.pc, dx, do + 2 * n, w, wl.L)               # eq. (1)
+        q_i = x[l + i * S]
+        thd = x[l + (3 * n + i) * S]
+        Z = pp[pl.K + i * S] * (x[l + (n + i) * S] - q_i)                         # eq. (3)
+        Z += pp[pl.D + i * S] * (thd - x[l + (2 * n + i) * S])                    # joint damping (option)
+        fric = pp[pl.bv + i * S] * thd                                            # motor friction (option)
+        if coulomb and pp[pl.Fc + i * S] != 0.0:
+            fric += pp[pl.Fc + i * S] * math.tanh(thd / pp[pl.vc + i * S])
+        w[wl.pc + i * S] = Z + w[wl.tau_d + i * S] - w[wl.pa + i * S] - w[wl.pb + i * S]   # eq. (22), w = -tau_d
+        dx[db + i * S] = x[l + (2 * n + i) * S]
+        dx[db + (n + i) * S] = thd
+        dx[db + (3 * n + i) * S] = (w[wl.u + i * S] - Z - fric) / pp[pl.J + i * S]          # eq. (2)
+    solve_spd(n, w, wl.M, w, wl.pc, dx, db + 2 * n * S, w, wl.L, S)                      # eq. (1)
 
 
 def plant_energy(pp, x) -> float:

@@ -8,7 +8,9 @@ by ``rigid_trig`` (two-link: cos q1, cos q2, sin q2, cos(q1 + q2)) and read
 by M, C, G and Y from that block (``tr`` at offset ``to``).
 Constants that are not estimated (gravity g) come in ``mc``.  Vectors are
 read at offsets of flat arrays, matrices are row-major at an offset; nothing
-is allocated (see flexjoint/_layout.py for why).
+is allocated (see flexjoint/_layout.py for why).  Entry k of every operand is
+at its offset + k S: S = 1 for one run, S = W when the batch steps W runs in
+SIMD lanes (simulation/lanes.py).
 
 The robot is chosen by an integer ``kind``; each robot adds its kernels and
 one branch per dispatcher below (docs/extending.md).
@@ -18,6 +20,7 @@ from __future__ import annotations
 import math
 
 from .._jit import njit
+from .._trig import sin_cos
 
 #: kind id of the two-link arm of the paper's section 6 (ref. [23]).
 TWO_LINK = 0
@@ -32,59 +35,62 @@ TWO_LINK_NTRIG = 4
 
 
 @njit(nrt=False)
-def two_link_trig(q, qo, tr, to):
-    """cos q1, cos q2, sin q2, cos(q1 + q2) -> tr[to:to + 4]."""
-    tr[to] = math.cos(q[qo])
-    tr[to + 1] = math.cos(q[qo + 1])
-    tr[to + 2] = math.sin(q[qo + 1])
-    tr[to + 3] = math.cos(q[qo] + q[qo + 1])
+def two_link_trig(q, qo, tr, to, S=1):
+    """cos q1, cos q2, sin q2, cos(q1 + q2) -> tr[to:to + 4], by the vectorisable sin_cos (flexjoint/_trig.py)."""
+    q1 = q[qo]
+    q2 = q[qo + S]
+    s2, c2 = sin_cos(q2)
+    tr[to] = sin_cos(q1)[1]
+    tr[to + S] = c2
+    tr[to + 2 * S] = s2
+    tr[to + 3 * S] = sin_cos(q1 + q2)[1]
 
 
 @njit(nrt=False)
-def two_link_M(P, po, tr, to, M, mo):
+def two_link_M(P, po, tr, to, M, mo, S=1):
     """Inertia matrix M(q) of section 6 (row-major 2 x 2 at M[mo:])."""
-    c2 = tr[to + 1]
-    M[mo] = P[po] + P[po + 1] + 2.0 * P[po + 2] * c2
-    M[mo + 1] = P[po + 1] + P[po + 2] * c2
-    M[mo + 2] = M[mo + 1]
-    M[mo + 3] = P[po + 1]
+    c2 = tr[to + S]
+    M[mo] = P[po] + P[po + S] + 2.0 * P[po + 2 * S] * c2
+    M[mo + S] = P[po + S] + P[po + 2 * S] * c2
+    M[mo + 2 * S] = M[mo + S]
+    M[mo + 3 * S] = P[po + S]
 
 
 @njit(nrt=False)
-def two_link_Cv(P, po, tr, to, qd, qdo, v, vo, out, oo):
+def two_link_Cv(P, po, tr, to, qd, qdo, v, vo, out, oo, S=1):
     """Centripetal-Coriolis term C(q, q') v of section 6."""
-    s2 = tr[to + 2]
-    p3 = P[po + 2]
+    s2 = tr[to + 2 * S]
+    p3 = P[po + 2 * S]
     qd0 = qd[qdo]
-    qd1 = qd[qdo + 1]
+    qd1 = qd[qdo + S]
     v0 = v[vo]
-    v1 = v[vo + 1]
+    v1 = v[vo + S]
     out[oo] = -p3 * qd1 * s2 * v0 - p3 * (qd0 + qd1) * s2 * v1
-    out[oo + 1] = p3 * qd0 * s2 * v0
+    out[oo + S] = p3 * qd0 * s2 * v0
 
 
 @njit(nrt=False)
-def two_link_C(P, po, tr, to, qd, qdo, C, co):
+def two_link_C(P, po, tr, to, qd, qdo, C, co, S=1):
     """Centripetal-Coriolis matrix C(q, q') of section 6 (row-major)."""
-    s2 = tr[to + 2]
-    p3 = P[po + 2]
-    C[co] = -p3 * qd[qdo + 1] * s2
-    C[co + 1] = -p3 * (qd[qdo] + qd[qdo + 1]) * s2
-    C[co + 2] = p3 * qd[qdo] * s2
-    C[co + 3] = 0.0
+    s2 = tr[to + 2 * S]
+    p3 = P[po + 2 * S]
+    C[co] = -p3 * qd[qdo + S] * s2
+    C[co + S] = -p3 * (qd[qdo] + qd[qdo + S]) * s2
+    C[co + 2 * S] = p3 * qd[qdo] * s2
+    C[co + 3 * S] = 0.0
 
 
 @njit(nrt=False)
-def two_link_G(P, po, mc, mco, tr, to, out, oo):
+def two_link_G(P, po, mc, mco, tr, to, out, oo, S=1):
     """Gravity vector G(q); SPEC section 1 (the seed's G is garbled)."""
     g = mc[mco]
-    c12 = tr[to + 3]
-    out[oo] = P[po + 3] * g * tr[to] + P[po + 4] * g * c12
-    out[oo + 1] = P[po + 4] * g * c12
+    c12 = tr[to + 3 * S]
+    out[oo] = P[po + 3 * S] * g * tr[to] + P[po + 4 * S] * g * c12
+    out[oo + S] = P[po + 4 * S] * g * c12
 
 
 @njit(nrt=False)
-def two_link_Y(mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo):
+def two_link_Y(mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S=1):
     """Regressor of eqs. (31)-(32): Y(q, q', beta, alpha) P = M alpha + C(q, q') beta + G.
 
     ``alpha`` is the acceleration argument (q_r'' + lambda_c s for the improved
@@ -92,26 +98,26 @@ def two_link_Y(mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo):
     argument (q_r').  Rows as in SPEC section 4; Y row-major 2 x 5 at Y[yo:].
     """
     g = mc[mco]
-    c2 = tr[to + 1]
-    s2 = tr[to + 2]
+    c2 = tr[to + S]
+    s2 = tr[to + 2 * S]
     g1 = g * tr[to]
-    g12 = g * tr[to + 3]
+    g12 = g * tr[to + 3 * S]
     a0 = alpha[ao]
-    a1 = alpha[ao + 1]
+    a1 = alpha[ao + S]
     b0 = beta[bo]
-    b1 = beta[bo + 1]
+    b1 = beta[bo + S]
     qd0 = qd[qdo]
-    qd1 = qd[qdo + 1]
+    qd1 = qd[qdo + S]
     Y[yo] = a0
-    Y[yo + 1] = a0 + a1
-    Y[yo + 2] = c2 * (2.0 * a0 + a1) - s2 * (qd1 * b0 + (qd0 + qd1) * b1)
-    Y[yo + 3] = g1
-    Y[yo + 4] = g12
-    Y[yo + 5] = 0.0
-    Y[yo + 6] = a0 + a1
-    Y[yo + 7] = c2 * a0 + s2 * qd0 * b0
-    Y[yo + 8] = 0.0
-    Y[yo + 9] = g12
+    Y[yo + S] = a0 + a1
+    Y[yo + 2 * S] = c2 * (2.0 * a0 + a1) - s2 * (qd1 * b0 + (qd0 + qd1) * b1)
+    Y[yo + 3 * S] = g1
+    Y[yo + 4 * S] = g12
+    Y[yo + 5 * S] = 0.0
+    Y[yo + 6 * S] = a0 + a1
+    Y[yo + 7 * S] = c2 * a0 + s2 * qd0 * b0
+    Y[yo + 8 * S] = 0.0
+    Y[yo + 9 * S] = g12
 
 
 @njit(nrt=False)
@@ -126,10 +132,10 @@ def two_link_potential(P, po, mc, mco, q, qo):
 # the model is built (models/two_link.py), so the kernels need no error path.
 # --------------------------------------------------------------------------
 @njit(nrt=False)
-def rigid_trig(kind, q, qo, tr, to):
+def rigid_trig(kind, q, qo, tr, to, S=1):
     """The configuration's transcendental terms of robot ``kind`` -> tr[to:] (once per evaluation)."""
     if kind == TWO_LINK:
-        two_link_trig(q, qo, tr, to)
+        two_link_trig(q, qo, tr, to, S)
 
 
 def trig_size(kind: int, n: int) -> int:
@@ -138,38 +144,38 @@ def trig_size(kind: int, n: int) -> int:
 
 
 @njit(nrt=False)
-def rigid_M(kind, P, po, tr, to, M, mo):
+def rigid_M(kind, P, po, tr, to, M, mo, S=1):
     """M(q) of robot ``kind`` (Property 1: symmetric positive definite)."""
     if kind == TWO_LINK:
-        two_link_M(P, po, tr, to, M, mo)
+        two_link_M(P, po, tr, to, M, mo, S)
 
 
 @njit(nrt=False)
-def rigid_Cv(kind, P, po, tr, to, qd, qdo, v, vo, out, oo):
+def rigid_Cv(kind, P, po, tr, to, qd, qdo, v, vo, out, oo, S=1):
     """C(q, q') v of robot ``kind``."""
     if kind == TWO_LINK:
-        two_link_Cv(P, po, tr, to, qd, qdo, v, vo, out, oo)
+        two_link_Cv(P, po, tr, to, qd, qdo, v, vo, out, oo, S)
 
 
 @njit(nrt=False)
-def rigid_C(kind, P, po, tr, to, qd, qdo, C, co):
+def rigid_C(kind, P, po, tr, to, qd, qdo, C, co, S=1):
     """C(q, q') of robot ``kind`` (Property 2: M' - 2C skew-symmetric)."""
     if kind == TWO_LINK:
-        two_link_C(P, po, tr, to, qd, qdo, C, co)
+        two_link_C(P, po, tr, to, qd, qdo, C, co, S)
 
 
 @njit(nrt=False)
-def rigid_G(kind, P, po, mc, mco, tr, to, out, oo):
+def rigid_G(kind, P, po, mc, mco, tr, to, out, oo, S=1):
     """G(q) of robot ``kind``."""
     if kind == TWO_LINK:
-        two_link_G(P, po, mc, mco, tr, to, out, oo)
+        two_link_G(P, po, mc, mco, tr, to, out, oo, S)
 
 
 @njit(nrt=False)
-def rigid_Y(kind, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo):
+def rigid_Y(kind, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S=1):
     """Regressor Y(q, q', beta, alpha) of robot ``kind`` (Property 3, eq. (31))."""
     if kind == TWO_LINK:
-        two_link_Y(mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo)
+        two_link_Y(mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S)
 
 
 @njit(nrt=False)

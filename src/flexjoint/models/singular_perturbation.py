@@ -12,20 +12,20 @@ from .._linalg import solve_spd
 
 
 @njit(nrt=False)
-def h0_kernel(n, w, Mo, MJo, J, Jo, us, uso, CqG, co, out, oo, w1o, w2o, Lo):
+def h0_kernel(n, w, Mo, MJo, J, Jo, us, uso, CqG, co, out, oo, w1o, w2o, Lo, S=1):
     """Desired elastic torque on the slow manifold, eq. (13) with mu = 0 (SPEC section 2).
 
     h0 = M (M + J)^-1 u_s + J (M + J)^-1 (C q' + G), with M at w[Mo:], M + J at
     w[MJo:], u_s at us[uso:], C q' + G at CqG[co:]; result into out[oo:].
-    w[w1o:], w[w2o:], w[Lo:] are work space.
+    w[w1o:], w[w2o:], w[Lo:] are work space.  Entry k at offset + k S (see flexjoint/_linalg.py).
     """
-    solve_spd(n, w, MJo, us, uso, w, w1o, w, Lo)
-    solve_spd(n, w, MJo, CqG, co, w, w2o, w, Lo)
+    solve_spd(n, w, MJo, us, uso, w, w1o, w, Lo, S)
+    solve_spd(n, w, MJo, CqG, co, w, w2o, w, Lo, S)
     for i in range(n):
-        acc = J[Jo + i] * w[w2o + i]
+        acc = J[Jo + i * S] * w[w2o + i * S]
         for j in range(n):
-            acc += w[Mo + i * n + j] * w[w1o + j]
-        out[oo + i] = acc
+            acc += w[Mo + (i * n + j) * S] * w[w1o + j * S]
+        out[oo + i * S] = acc
 
 
 def mu(K) -> np.ndarray:

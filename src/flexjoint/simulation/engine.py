@@ -12,8 +12,8 @@ import math
 
 import numpy as np
 
-from .._jit import call_with_dims, njit, py
-from .._layout import work_layout
+from .._jit import call_kernel, njit, py
+from .._layout import CODE_FULL_STATE, CODE_GIVEN, work_layout
 from ..controllers.laws import N_SIGNALS, law_initial_state, law_kernel, state_size
 from ..models.plant import plant_kernel
 from .disturbance import disturbance_eval
@@ -24,12 +24,15 @@ STATUS_DIVERGED = 1
 
 
 @njit(nrt=False)
-def load_measurement(full_state, n, x, w, wl):
-    """What the law may read: q, theta always; q', theta' only for a full-state law (else NaN)."""
+def load_measurement(full_state, n, x, w, wl, l=0, S=1):
+    """What the law may read: q, theta always; q', theta' only for a full-state law (else NaN).
+
+    Entry k of x at l + k S (lanes, flexjoint/_layout.py); wl's offsets already hold l and S.
+    """
     for i in range(2 * n):
-        w[wl.meas + i] = x[i]
+        w[wl.meas + i * S] = x[l + i * S]
     for i in range(2 * n, 4 * n):
-        w[wl.meas + i] = x[i] if full_state == 1 else math.nan
+        w[wl.meas + i * S] = x[l + i * S] if full_state == 1 else math.nan
 
 
 def closed_loop_rhs(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, wl):
@@ -37,25 +40,29 @@ def closed_loop_rhs(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, wl):
 
     From Python: :func:`closed_loop_kernel` compiled for the dimensions of ``wl``.
     """
-    call_with_dims(closed_loop_kernel, float(t), x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, True,
-                   int(pp[0]), wl.n, wl.n_par, wl.n_mc)
+    call_kernel(closed_loop_kernel, float(t), x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, True,
+                0, 1, 0, int(pp[0]), wl.n, wl.n_par, wl.n_mc)
 
 
 @njit(nrt=False)
-def closed_loop_kernel(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, inputs, kind_, n_, n_par_, n_mc_):
+def closed_loop_kernel(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, inputs,
+                       l, S_, code_, kind_, n_, n_par_, n_mc_):
     """:func:`closed_loop_rhs` for literal dimensions (kind_, n_, n_par_, n_mc_).
 
     ``inputs`` False reuses the reference and disturbance already in w (RK4's
-    third stage is at the same time as its second).
+    third stage is at the same time as its second; the lanes evaluate them
+    outside, simulation/lanes.py).  (l, S_, code_): lane, stride and law code,
+    as :func:`flexjoint.controllers.laws.law_kernel`; do and so count rows.
     """
-    wl = work_layout(n_, n_par_, n_mc_)
+    wl = work_layout(n_, n_par_, n_mc_, S_, l)
     n = wl.n
     if inputs:
         reference_eval(rp, t, w, wl.ref)
         disturbance_eval(levels, seg, dp, t, w, wl.tau_d)
-    load_measurement(int(lp[1]), n, x, w, wl)
-    law_kernel(lp, x, 4 * n, dx, do + 4 * n, sig, so, w, kind_, n_, n_par_, n_mc_)
-    plant_kernel(pp, x, dx, do, w, kind_, n_, n_par_, n_mc_)
+    full = (1 if code_ & CODE_FULL_STATE else 0) if code_ & CODE_GIVEN else int(lp[l + S_])
+    load_measurement(full, n, x, w, wl, l, S_)
+    law_kernel(lp, x, 4 * n, dx, do + 4 * n, sig, so, w, l, S_, code_, kind_, n_, n_par_, n_mc_)
+    plant_kernel(pp, x, dx, do, w, l, S_, code_, kind_, n_, n_par_, n_mc_)
 
 
 @njit(nrt=False)
@@ -145,7 +152,7 @@ def rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
                     for i in range(nx):
                         xt[i] = x[i] + a * kk[o + i]
                 closed_loop_kernel(t + c * h, xt, seg, pp, lp, rp, levels, dp, kk, st * nx,
-                                   sig, int(0), w, st != 2, kind_, n_, n_par_, n_mc_)
+                                   sig, int(0), w, st != 2, int(0), 1, 0, kind_, n_, n_par_, n_mc_)
                 # Every stage writes its signals at sig[0:]: stage 0's are recorded before stage 1 runs.
                 # int(0), not 0: a literal 0 would make numba compile the law a second time, for it.
                 if st == 0:

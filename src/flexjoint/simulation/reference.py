@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._jit import njit
+from .._trig import sin_cos
 
 
 REF_SINES = 0
@@ -47,8 +48,7 @@ def _sines(rp, t, out, oo):
             k = i * m + j
             wk = rp[W0 + k]
             arg = wk * t + rp[F0 + k]
-            sn = math.sin(arg)
-            cs = math.cos(arg)
+            sn, cs = sin_cos(arg)
             A = rp[A0 + k]
             a0 += A * sn
             a1 += A * wk * cs

@@ -166,7 +166,7 @@ def sampled_run(PPs, lp, rp, bounds, steps, levels, dp, x0, every, delay, sens, 
             if k % every == 0 or final:
                 reference_eval(rp, t, w, wl.ref)
                 measure(int(lp[1]), n, x, sens, noise[min(s, noise.shape[0] - 1)], Ts, prev, w, wl)
-                law_kernel(lp, xc, z, dxc, z, sig, z, w, kind_, n_, n_par_, n_mc_)
+                law_kernel(lp, xc, z, dxc, z, sig, z, w, z, 1, 0, kind_, n_, n_par_, n_mc_)
                 for i in range(n):
                     ucmd = w[wl.u + i]
                     lim = act[i]
@@ -200,7 +200,7 @@ def sampled_run(PPs, lp, rp, bounds, steps, levels, dp, x0, every, delay, sens, 
                 for i in range(n):
                     w[wl.u + i] = u_hold[i]
                 disturbance_eval(levels, seg, dp, t + c * h, w, wl.tau_d)
-                plant_kernel(pp, xt, kk, st * np_, w, kind_, n_, n_par_, n_mc_)
+                plant_kernel(pp, xt, kk, st * np_, w, z, 1, 0, kind_, n_, n_par_, n_mc_)
             for i in range(np_):
                 x[i] += h / 6.0 * (kk[i] + 2.0 * kk[np_ + i] + 2.0 * kk[2 * np_ + i] + kk[3 * np_ + i])
             k += 1
