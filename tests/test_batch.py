@@ -69,3 +69,19 @@ def test_batch_refuses_members_that_cannot_share_a_grid(ref, dist):
         run_batch([runs[0], other], T=T, dt=DT)
     with pytest.raises(ValueError, match="batch.decimate"):
         run_batch(runs, T=T, dt=DT, decimate=0)
+
+
+def test_lanes_with_shared_inputs_and_a_padded_group_equal_runs_one_by_one(ref, dist):
+    """10 members, one reference and disturbance for all (evaluated once per stage for every lane):
+    two groups of LANES lanes, the second padded.  Every row equals its run alone, exactly."""
+    from flexjoint.simulation.lanes import LANES
+    ks = np.linspace(3e3, 2e4, 10)
+    runs = [BatchRun(FlexibleJointPlant(two_link(), K=float(k)), RAOFTC(), ref, dist, params={"k": k}) for k in ks]
+    assert LANES < len(runs) < 2 * LANES
+    out = run_batch(runs, T=0.5, dt=DT)
+    for i, r in enumerate(runs):
+        res = simulate(r.plant, r.controller, r.reference, r.disturbance, T=0.5, dt=DT)
+        m = table1_metrics(res, r.reference.peak_amplitude())
+        for key, v in m.items():
+            if isinstance(v, float):
+                assert out.table.loc[i, key] == v, (i, key)

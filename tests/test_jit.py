@@ -45,8 +45,12 @@ def test_python_and_engine_share_one_law_specialisation():
     closed_loop_rhs(0.3, x, 0, pp, lp, rp, levels, dp, dx, 0, np.zeros(40), 0, np.zeros(wl.size), wl)
     assert np.all(np.isfinite(dx)) and np.any(dx != 0)
     if hasattr(law_kernel, "signatures"):
-        assert len(law_kernel.signatures) == 1, law_kernel.signatures     # no second, generic compile
-        assert len(closed_loop_kernel.signatures) == 1
+        # single-run signatures (stride S = 1; the batch's lanes compile their own, S = W): exactly one,
+        # no second, generic compile
+        single = [s for s in law_kernel.signatures if str(s[9]) == "Literal[int](1)"]
+        assert len(single) == 1, law_kernel.signatures
+        single = [s for s in closed_loop_kernel.signatures if str(s[15]) == "Literal[int](1)"]
+        assert len(single) == 1, closed_loop_kernel.signatures
 
 
 _BACKGROUND = textwrap.dedent("""

@@ -79,7 +79,7 @@ def njit(fn=None, *, inline: bool | None = None, parallel: bool = False, nrt: bo
 _SPECIALISED: dict = {}
 
 
-def call_with_dims(fn, *args):
+def call_with_dims(fn, *args, extra: int = 0):
     """Call the compiled kernel ``fn`` from Python with its last four arguments, the robot's
     kind and dimensions (kind, n, n_par, n_mc), compiled in as constants.
 
@@ -91,7 +91,7 @@ def call_with_dims(fn, *args):
     plain call.
     """
     n = len(args)
-    return call_literal(fn, args, (n - 4, n - 3, n - 2, n - 1))
+    return call_literal(fn, args, tuple(range(n - 4 - extra, n)))
 
 
 def call_kernel(fn, *args):

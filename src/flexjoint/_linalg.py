@@ -53,7 +53,13 @@ def solve_spd(n, A, ao, b, bo, out, oo, L, lo, S=1):
 
 @njit(nrt=False)
 def norm(n, x, xo, S=1):
-    """Euclidean norm of x[xo], x[xo + S], ..., n entries."""
+    """Euclidean norm of x[xo], x[xo + S], ..., n entries.
+
+    n = 2 is written out (the same operations as the loop): LLVM left the loop
+    rolled, and a loop inside the batch's lane loop stops its vectorisation.
+    """
+    if n == 2:
+        return math.sqrt(x[xo] * x[xo] + x[xo + S] * x[xo + S])
     acc = 0.0
     for i in range(n):
         acc += x[xo + i * S] * x[xo + i * S]

@@ -26,7 +26,9 @@ from .._jit import call_with_dims, njit
 from ..metrics import kernels as mk
 from ..metrics.table1 import MetricSettings, metric_names
 from .disturbance import Disturbance
-from .engine import STATUS_OK, dims, initial_controller_state, n_records, rk4_run, time_grid
+from .._layout import law_code
+from .engine import STATUS_OK, dims, initial_controller_state, n_records, time_grid
+from .lanes import LANES, lane_rows, lanes_run
 from .result import state_names
 from .simulate import BLOWUP
 
@@ -54,47 +56,72 @@ class BatchResult:
 
 
 @njit(parallel=True)
-def batch_kernel(PP, LP, RP, bounds, steps, LEVELS, DP, X0, blowup, AMP, ms, dec_every, DEC,
-                 VALS, CODES, STATUS, TFAIL, IFAIL, kind_, n_, n_par_, n_mc_):
-    """Run every member b of the batch (prange over b): RK4 run, Table I row, decimated e and u.
+def batch_kernel(PP3, LP, RP, bounds, steps, LEVELS, DP, X0, shared, MEM, NREAL, blowup, AMP, ms, dec_every, DEC,
+                 VALS, CODES, STATUS, TFAIL, IFAIL, W_, code_, kind_, n_, n_par_, n_mc_):
+    """Run every group g of W_ members in SIMD lanes (prange over g): RK4 runs, Table I rows, decimated e and u.
 
-    (kind_, n_, n_par_, n_mc_): the robot's dimensions, compiled in (call through _jit.call_with_dims).
+    Group g's lane l is member MEM[g, l]; its first NREAL[g] lanes are members
+    of their own, the rest repeat one (their results are dropped).  (W_, code_):
+    lanes and the law's structural code; (kind_, n_, n_par_, n_mc_): the robot's
+    dimensions; all compiled in (call through _jit.call_with_dims).
     """
-    N = PP.shape[0]
+    G = MEM.shape[0]
     total = 0
     for s_ in range(steps.shape[0]):
         total += steps[s_]
     R = (total - 1) + 2
     n = n_
-    for b in prange(N):
+    W = W_
+    rows = lane_rows(LP[0], n_, n_par_, n_mc_)[-1]
+    for g in prange(G):
+        buf = np.zeros(rows * W)
         T_out = np.zeros(R)
-        X_out = np.zeros((R, n))          # q only: the metrics need e = q_d - q and u (8 times less memory)
-        U_out = np.zeros((R, n))
-        S_out = np.zeros((R, 0))
-        TAU_out = np.zeros((R, 0))
-        QD_out = np.zeros((R, n))
-        status, k, idx, r = rk4_run(PP[b], LP[b], RP[b], bounds, steps, LEVELS[b], DP[b], X0[b], 1, blowup,
-                                    T_out, X_out, U_out, S_out, TAU_out, QD_out, kind_, n_, n_par_, n_mc_)
-        STATUS[b] = status
-        if status != STATUS_OK:
-            TFAIL[b] = T_out[r]
-            IFAIL[b] = idx
-            for j in range(VALS.shape[1]):
-                VALS[b, j] = math.nan
-                CODES[b, j] = -1
-            continue
-        E = np.empty((R, n))
-        for kk in range(R):
-            for i in range(n):
-                E[kk, i] = QD_out[kk, i] - X_out[kk, i]
-        mk.table1_row(T_out, E, U_out, AMP[b], ms[0], ms[1], ms[2], ms[3], VALS[b], CODES[b])
-        if dec_every > 0:
-            rr = 0
-            for kk in range(0, R, dec_every):
+        Q_out = np.zeros((W, R, n))       # q, u and q_d only: the metrics need e = q_d - q and u
+        U_out = np.zeros((W, R, n))
+        QD_out = np.zeros((W, R, n))
+        st = np.zeros(W, dtype=np.int64)
+        tf = np.zeros(W)
+        fi = np.full(W, -1, dtype=np.int64)
+        lanes_run(buf, np.zeros(4 * n), np.zeros((1, n)), MEM[g], PP3, LP, RP, LEVELS, DP, X0, shared, bounds, steps, blowup, T_out, Q_out, U_out,
+                  QD_out, st, tf, fi, W_, code_, kind_, n_, n_par_, n_mc_)
+        for l in range(NREAL[g]):
+            b = MEM[g, l]
+            STATUS[b] = st[l]
+            if st[l] != STATUS_OK:
+                TFAIL[b] = tf[l]
+                IFAIL[b] = fi[l]
+                for j in range(VALS.shape[1]):
+                    VALS[b, j] = math.nan
+                    CODES[b, j] = -1
+                continue
+            E = np.empty((R, n))
+            U = np.empty((R, n))
+            for kk in range(R):
                 for i in range(n):
-                    DEC[b, rr, i] = E[kk, i]
-                    DEC[b, rr, n + i] = U_out[kk, i]
-                rr += 1
+                    E[kk, i] = QD_out[l, kk, i] - Q_out[l, kk, i]
+                    U[kk, i] = U_out[l, kk, i]
+            mk.table1_row(T_out, E, U, AMP[b], ms[0], ms[1], ms[2], ms[3], VALS[b], CODES[b])
+            if dec_every > 0:
+                rr = 0
+                for kk in range(0, R, dec_every):
+                    for i in range(n):
+                        DEC[b, rr, i] = E[kk, i]
+                        DEC[b, rr, n + i] = U[kk, i]
+                    rr += 1
+
+
+def lane_groups(idx, W: int):
+    """Members ``idx`` in groups of W lanes: (MEM (G, W), NREAL (G,)); a short last group repeats its last member."""
+    idx = np.asarray(idx, dtype=np.int64)
+    G = -(-len(idx) // W)
+    MEM = np.empty((G, W), dtype=np.int64)
+    NREAL = np.empty(G, dtype=np.int64)
+    for g in range(G):
+        part = idx[g * W:(g + 1) * W]
+        NREAL[g] = len(part)
+        MEM[g, :len(part)] = part
+        MEM[g, len(part):] = part[-1]
+    return MEM, NREAL
 
 
 def _stack(rows, what):
@@ -165,21 +192,39 @@ def run_batch(runs, *, T: float = 3.0, dt: float = 5e-4, metrics: MetricSettings
     TFAIL = np.full(N, np.nan)
     IFAIL = np.full(N, -1, dtype=np.int64)
 
+    # Members run in SIMD lanes of W (simulation/lanes.py); a group shares the law's structural code.
+    W = LANES
+    codes = np.array([max(law_code(LP[i], PP3[i, s]) for s in range(PP3.shape[1])) for i in range(N)])
+    shared = bool(np.all(RP == RP[0]) and np.all(LEVELS == LEVELS[0]) and np.all(DP == DP[0]))
+    groups = []
+    for code in np.unique(codes):
+        MEM, NREAL = lane_groups(np.flatnonzero(codes == code), W)
+        groups += [(int(code), MEM[g:g + 1], NREAL[g:g + 1]) for g in range(len(NREAL))]
     if chunk is None:
         chunk = max(1, N // 50) if progress else N
+    chunk_groups = max(1, -(-chunk // W))
     old_threads = numba.get_num_threads()
     if threads:
         numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
     t0 = time.perf_counter()
+    done = 0
     try:
-        for a in range(0, N, chunk):
-            b = min(N, a + chunk)
-            call_with_dims(batch_kernel, PP3[a:b], LP[a:b], RP[a:b], bounds, steps, LEVELS[a:b], DP[a:b], X0[a:b],
-                           float(blowup), AMP[a:b], ms, dec, DEC[a:b] if dec else DEC, VALS[a:b], CODES[a:b],
-                           STATUS[a:b], TFAIL[a:b], IFAIL[a:b], *dims(PP3[0, 0]))
+        a = 0
+        while a < len(groups):
+            code = groups[a][0]
+            b = a
+            while b < len(groups) and b - a < chunk_groups and groups[b][0] == code:
+                b += 1
+            MEM = np.ascontiguousarray(np.vstack([m for _, m, _ in groups[a:b]]))
+            NREAL = np.concatenate([r for _, _, r in groups[a:b]])
+            call_with_dims(batch_kernel, PP3, LP, RP, bounds, steps, LEVELS, DP, X0, shared, MEM, NREAL,
+                           float(blowup), AMP, ms, dec, DEC, VALS, CODES, STATUS, TFAIL, IFAIL, W, code,
+                           *dims(PP3[0, 0]), extra=2)
+            done += int(NREAL.sum())
+            a = b
             if progress:
                 el = time.perf_counter() - t0
-                print(f"\rbatch: {b}/{N} runs, {el:.1f} s, {b / el:.0f} runs/s", end="", file=sys.stderr,
+                print(f"\rbatch: {done}/{N} runs, {el:.1f} s, {done / el:.0f} runs/s", end="", file=sys.stderr,
                       flush=True)
     finally:
         numba.set_num_threads(old_threads)

@@ -29,10 +29,11 @@ def load_measurement(full_state, n, x, w, wl, l=0, S=1):
 
     Entry k of x at l + k S (lanes, flexjoint/_layout.py); wl's offsets already hold l and S.
     """
-    for i in range(2 * n):
+    for i in range(n):                 # one loop over the joints (two loops of 2n: LLVM left one rolled)
         w[wl.meas + i * S] = x[l + i * S]
-    for i in range(2 * n, 4 * n):
-        w[wl.meas + i * S] = x[l + i * S] if full_state == 1 else math.nan
+        w[wl.meas + (n + i) * S] = x[l + (n + i) * S]
+        w[wl.meas + (2 * n + i) * S] = x[l + (2 * n + i) * S] if full_state == 1 else math.nan
+        w[wl.meas + (3 * n + i) * S] = x[l + (3 * n + i) * S] if full_state == 1 else math.nan
 
 
 def closed_loop_rhs(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, wl):

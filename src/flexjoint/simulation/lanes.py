@@ -1,0 +1,179 @@
+"""W runs stepped together in SIMD lanes: the batch engine's RK4 (simulation/batch.py).
+
+A batch member is a scalar RK4 run whose cost is arithmetic (docs/performance.md):
+one run per core cannot go faster than the scalar floor.  Here W members of a
+batch share one buffer, entry k of lane l at l + k W (flexjoint/_layout.py), and
+every stage evaluates the same compiled right-hand side (engine.closed_loop_kernel,
+the one implementation of the law and the plant) for lanes l = 0 .. W - 1 in one
+loop.  All lanes read the same rows at constant offsets and run the same control
+flow (the law's switches are compiled in as a literal code, _layout.law_code), so
+LLVM's loop vectoriser turns the loop into SIMD code: one instruction per operation
+for several lanes.  The arithmetic of each lane is that of the single-run engine,
+operation for operation (no reassociation), so a lane's results equal the
+single run's.
+
+Divergence is per lane: a lane whose state leaves the bounds is marked, stops
+recording and restarts from its initial state (so that its arithmetic stays finite)
+while the others go on.  The reference and the disturbance are evaluated outside
+the vectorised loop (once for all lanes when every member has the same).
+"""
+from __future__ import annotations
+
+import math
+
+from .._jit import njit
+from .._layout import law_layout_dims, plant_layout_dims, work_layout
+from ..controllers.laws import N_SIGNALS
+from .disturbance import disturbance_eval
+from .engine import STATUS_DIVERGED, STATUS_OK, closed_loop_kernel
+from .reference import reference_eval
+
+#: lanes per group: two AVX2 vectors of doubles (measured in benchmarks/run.py)
+LANES = 8
+
+
+@njit(nrt=False)
+def lane_rows(buf, n, n_par, n_mc):
+    """Row offsets of the lane buffer: x, x of the stage, RK4 slopes, plant, law, signals, work; and the rows in all.
+
+    ``buf``: any array of 16 entries or more (the layouts read its head).
+    """
+    nx = 4 * n + 2 * n + n_par + 3               # plant state + controller state (laws.state_size)
+    npp = plant_layout_dims(buf, n, n_par, n_mc).size
+    nlp = law_layout_dims(buf, n, n_par, n_mc).size
+    X = 0
+    XT = X + nx
+    KK = XT + nx
+    PP = KK + 4 * nx
+    LP = PP + npp
+    SG = LP + nlp
+    WK = SG + N_SIGNALS * n
+    return nx, X, XT, KK, PP, LP, SG, WK, WK + work_layout(n, n_par, n_mc).size
+
+
+@njit(nrt=False)
+def _lane_inputs(t, seg, mem, RP, LEVELS, DP, shared, tmp, buf, W, ref_row, tau_row, n):
+    """q_d, q_d', q_d'' and tau_d at t for every lane (lane l is member mem[l]) into their rows of buf."""
+    for l in range(W):
+        if l == 0 or not shared:
+            b = mem[l]
+            reference_eval(RP[b], t, tmp, 0)
+            disturbance_eval(LEVELS[b], seg, DP[b], t, tmp, 3 * n)
+        for k in range(3 * n):
+            buf[(ref_row + k) * W + l] = tmp[k]
+        for k in range(n):
+            buf[(tau_row + k) * W + l] = tmp[3 * n + k]
+
+
+@njit(nrt=False, inline=False)
+def lanes_rhs(t, buf, seg, tmp, levels0, st, W_, code_, kind_, n_, n_par_, n_mc_):
+    """Stage ``st``'s right-hand side of every lane: the loop that LLVM vectorises.
+
+    A function of its own, so that nothing in the loop is live after it, and
+    with every operand a slice of one buffer, so that LLVM sees the rows'
+    constant offsets and proves the lanes independent (the length test below
+    lets it drop numba's clamping of the slices' starts; without it the loop
+    stayed scalar).
+    """
+    W = W_
+    nx, X, XT, KK, PP, LP_, SG, WK, rows = lane_rows(buf, n_, n_par_, n_mc_)
+    if buf.shape[0] < rows * W:
+        return                                       # never (lanes_run's buffer); it tells LLVM the slices' offsets
+    xs = buf[XT * W:]
+    kks = buf[KK * W:]
+    pps = buf[PP * W:]
+    lps = buf[LP_ * W:]
+    sgs = buf[SG * W:]
+    wks = buf[WK * W:]
+    for l in range(W):
+        closed_loop_kernel(t, xs, seg, pps, lps, tmp, levels0, tmp, kks, st * nx, sgs, 0, wks, False,
+                           l, W, code_, kind_, n_, n_par_, n_mc_)
+
+
+@njit(nrt=False)
+def lanes_run(buf, tmp, levels0, mem, PPs, LP, RP, LEVELS, DP, X0, shared, bounds, steps, blowup, T_out, Q_out,
+              U_out, QD_out, status, t_fail, i_fail, W_, code_, kind_, n_, n_par_, n_mc_):
+    """RK4 of W_ members (lane l: member mem[l]) in lockstep; records q, u, q_d of lane l at Q_out[l] ...
+
+    ``buf``: zeros, lane_rows(...)[-1] * W_ entries; ``tmp``: 4 n entries; ``levels0``: (1, n).
+    Allocates nothing (compiled without numba's runtime, as engine.rk4_core).  Per lane: status (STATUS_OK or
+    STATUS_DIVERGED), t_fail and i_fail (the time and the state index that left the bounds).
+    (W_, code_, kind_, n_, n_par_, n_mc_): lanes, law code and robot dimensions, literal ints.
+    """
+    W = W_
+    n = n_
+    nx, X, XT, KK, PP, LP_, SG, WK, _rows = lane_rows(buf, n_, n_par_, n_mc_)
+    wl = work_layout(n_, n_par_, n_mc_)          # rows (the lanes' offsets are l + row W)
+    kks = buf[KK * W:]
+    wks = buf[WK * W:]
+    npp = PPs.shape[2]
+    for l in range(W):
+        b = mem[l]
+        status[l] = STATUS_OK
+        for k in range(nx):
+            buf[(X + k) * W + l] = X0[b, k]
+        for k in range(LP.shape[1]):
+            buf[(LP_ + k) * W + l] = LP[b, k]
+    alive = W
+    r = 0
+    nseg = steps.shape[0]
+    for seg in range(nseg):
+        t0 = bounds[seg]
+        h = (bounds[seg + 1] - t0) / steps[seg]
+        for l in range(W):
+            b = mem[l]
+            for k in range(npp):
+                buf[(PP + k) * W + l] = PPs[b, seg, k]
+        last = seg == nseg - 1
+        for j in range(steps[seg] + (1 if last else 0)):
+            final = last and j == steps[seg]
+            t = bounds[nseg] if final else t0 + j * h
+            for st in range(4):
+                c = 0.0 if st == 0 else (1.0 if st == 3 else 0.5)
+                if st == 0:
+                    for k in range(nx * W):
+                        buf[XT * W + k] = buf[X * W + k]
+                else:
+                    a = c * h
+                    o = (st - 1) * nx * W
+                    for k in range(nx * W):
+                        buf[XT * W + k] = buf[X * W + k] + a * kks[o + k]
+                if st != 2:                          # stage 3 is at stage 2's time (as engine.rk4_core)
+                    _lane_inputs(t + c * h, seg, mem, RP, LEVELS, DP, shared, tmp, buf, W, WK + wl.ref,
+                                 WK + wl.tau_d, n)
+                lanes_rhs(t + c * h, buf, seg, tmp, levels0, st, W_, code_, kind_, n_, n_par_, n_mc_)
+                if st == 0:
+                    T_out[r] = t
+                    for l in range(W):
+                        if status[l] == STATUS_OK:
+                            for i in range(n):
+                                Q_out[l, r, i] = buf[(X + i) * W + l]
+                                U_out[l, r, i] = wks[(wl.u + i) * W + l]
+                                QD_out[l, r, i] = wks[(wl.ref + i) * W + l]
+                    r += 1
+                    if final:
+                        break
+            if final:
+                break
+            h6 = h / 6.0
+            o1 = nx * W
+            for k in range(nx * W):
+                buf[X * W + k] += h6 * (kks[k] + 2.0 * kks[o1 + k] + 2.0 * kks[2 * o1 + k] + kks[3 * o1 + k])
+            for l in range(W):
+                if status[l] != STATUS_OK:
+                    for k in range(nx):              # a finite state, so the lane's arithmetic stays finite
+                        buf[(X + k) * W + l] = X0[mem[l], k]
+                    continue
+                bad = -1
+                for i in range(nx):
+                    xi = buf[(X + i) * W + l]
+                    if not (abs(xi) < (blowup if i < 4 * n else math.inf)) and bad < 0:
+                        bad = i
+                if bad >= 0:
+                    status[l] = STATUS_DIVERGED
+                    t_fail[l] = t + h
+                    i_fail[l] = bad
+                    alive -= 1
+            if alive == 0:
+                return r
+    return r
