@@ -7,10 +7,11 @@ every stage evaluates the same compiled right-hand side (engine.closed_loop_kern
 the one implementation of the law and the plant) for lanes l = 0 .. W - 1 in one
 loop.  All lanes read the same rows at constant offsets and run the same control
 flow (the law's switches are compiled in as a literal code, _layout.law_code), so
-LLVM's loop vectoriser turns the loop into SIMD code: one instruction per operation
-for several lanes.  The arithmetic of each lane is that of the single-run engine,
-operation for operation (no reassociation), so a lane's results equal the
-single run's.
+that LLVM's loop vectoriser can turn the loop into SIMD code.  Status: it does so
+for the plant and for the law each alone, but not yet for the whole closed loop,
+so the lanes still run one after another (docs/performance-notes.md, "SIMD lanes").
+The arithmetic of each lane is that of the single-run engine, operation for
+operation (no reassociation), so a lane's results equal the single run's.
 
 Divergence is per lane: a lane whose state leaves the bounds is marked, stops
 recording and restarts from its initial state (so that its arithmetic stays finite)
@@ -28,7 +29,7 @@ from .disturbance import disturbance_eval
 from .engine import STATUS_DIVERGED, STATUS_OK, closed_loop_kernel
 from .reference import reference_eval
 
-#: lanes per group: two AVX2 vectors of doubles (measured in benchmarks/run.py)
+#: lanes per group: two AVX2 vectors of doubles
 LANES = 8
 
 
