@@ -194,7 +194,7 @@ def run_batch(runs, *, T: float = 3.0, dt: float = 5e-4, metrics: MetricSettings
 
     # Members run in SIMD lanes of W (simulation/lanes.py); a group shares the law's structural code.
     W = LANES
-    codes = np.array([max(law_code(LP[i], PP3[i, s]) for s in range(PP3.shape[1])) for i in range(N)])
+    codes = np.array([np.bitwise_or.reduce([law_code(LP[i], pp) for pp in PP3[i]]) for i in range(N)])  # any segment
     shared = bool(np.all(RP == RP[0]) and np.all(LEVELS == LEVELS[0]) and np.all(DP == DP[0]))
     groups = []
     for code in np.unique(codes):

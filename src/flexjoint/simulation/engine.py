@@ -94,32 +94,16 @@ def work_size(pp) -> int:
     return py(work_layout)(*dims(pp)[1:]).size
 
 
-@njit(inline=False)
-def rk4_run(PPs, lp, rp, bounds, steps, levels, dp, x0, record_every, blowup,
-            T_out, X_out, U_out, S_out, TAU_out, QD_out, kind_, n_, n_par_, n_mc_):
-    """Integrate the closed loop; returns (status, steps taken, failing state index, rows recorded).
-
-    Classical RK4.  ``PPs`` holds the packed plant of every segment (nseg rows):
-    the plant may change at a segment edge (a payload picked up mid-run); the
-    law keeps the nominal model it was built with.  Divergence: a plant state
-    beyond ``blowup`` or any non-finite state.  (kind_, n_, n_par_, n_mc_): the
-    robot's dimensions, literal ints from the caller (see :func:`rk4_core`).
-    """
-    nx = x0.shape[0]
-    wl = work_layout(n_, n_par_, n_mc_)
-    w = np.zeros(wl.size)
-    x = x0.copy()
-    xt = np.empty(nx)
-    kk = np.empty(4 * nx)
-    sig = np.empty(N_SIGNALS * n_)    # the signals of the stage being evaluated (S_out may keep fewer)
-    return rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
-                    T_out, X_out, U_out, S_out, TAU_out, QD_out, w, xt, kk, sig, kind_, n_, n_par_, n_mc_)
-
-
 @njit(nrt=False)
 def rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
              T_out, X_out, U_out, S_out, TAU_out, QD_out, w, xt, kk, sig, kind_, n_, n_par_, n_mc_):
-    """The RK4 loop of :func:`rk4_run` on preallocated work arrays (no reference counting inside).
+    """Integrate the closed loop on preallocated work arrays; returns (status, steps taken, failing state index,
+    rows recorded).  Classical RK4, no reference counting inside.
+
+    ``PPs`` holds the packed plant of every segment (nseg rows): the plant may
+    change at a segment edge (a payload picked up mid-run); the law keeps the
+    nominal model it was built with.  Divergence: a plant state beyond
+    ``blowup`` or any non-finite state.
 
     (kind_, n_, n_par_, n_mc_) are the robot's dimensions.  Called through
     :func:`flexjoint._jit.call_with_dims` (or with literal ints from compiled
@@ -208,7 +192,7 @@ def initial_controller_state(pp, lp, rp, x_plant0, t0: float = 0.0) -> np.ndarra
 
 
 def allocate_outputs(R: int, nx: int, n: int):
-    """The arrays rk4_run records into: T, X (plant + controller state), U, signals, tau_d, q_d."""
+    """The arrays rk4_core records into: T, X (plant + controller state), U, signals, tau_d, q_d."""
     return (np.zeros(R), np.zeros((R, nx)), np.zeros((R, n)), np.zeros((R, N_SIGNALS * n)), np.zeros((R, n)),
             np.zeros((R, n)))
 
