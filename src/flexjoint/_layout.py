@@ -132,7 +132,7 @@ def law_code(lp, pp) -> int:
     control flow is the same in every lane and folds away; runs with equal
     codes share one compilation.
     """
-    pl = py(plant_layout)(pp)
+    pl = py(plant_layout_dims)(pp, int(pp[1]), int(pp[2]), int(pp[3]))     # plain Python: no dispatch per run
     return (CODE_GIVEN | CODE_RAC * int(lp[0]) | CODE_FULL_STATE * int(lp[1]) | CODE_FAST_COMPUTED * int(lp[6])
             | CODE_READING_IMPL * int(lp[7]) | CODE_REGRESSOR_STD * int(lp[8]) | CODE_H0DOT_FILTER * int(lp[11])
             | CODE_COULOMB * int(any(pp[pl.Fc + i] != 0.0 for i in range(pl.n))))

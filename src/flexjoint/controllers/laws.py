@@ -126,11 +126,11 @@ def law_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind_, n_, n_par
 
     if raoftc:                                                               # eqs. (34), (35)
         M1 = m1 / l1                                                         # m1 = M1 l1
-        for i in range(n):
-            if ns > l1:
-                sig[S_Phi + i * S] = dTf / m1 * (m1 * sign(sig[S_s + i * S]))
-            else:
-                sig[S_Phi + i * S] = dTf / M1 * (M1 * sig[S_s + i * S])
+        for i in range(n):                                   # both, then one store: a select in the lanes
+            s_i = sig[S_s + i * S]
+            outside = dTf / m1 * (m1 * sign(s_i))                            # ||s|| > l1
+            inside = dTf / M1 * (M1 * s_i)
+            sig[S_Phi + i * S] = outside if ns > l1 else inside
     else:
         for i in range(n):
             sig[S_Phi + i * S] = dTf * sign(sig[S_s + i * S])                        # eq. (67)
@@ -229,10 +229,8 @@ def law_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind_, n_, n_par
             dxc[o + j * S] = YTs / lp[ll.Gamma + j * S]                              # eq. (68)
     o = dxb + (2 * n + npar) * S
     for j in range(3):
-        if raoftc and ns > l1:
-            dxc[o + j * S] = (w[wl.f + j * S] * ns - lp[ll.a + j * S] * xc[dh + j * S]) / lp[ll.Gamma_d + j * S]       # (37), d -> d_hat
-        else:
-            dxc[o + j * S] = (w[wl.f + j * S] * ns * ns - lp[ll.a + j * S] * xc[dh + j * S]) / lp[ll.Gamma_d + j * S]  # (37) / (68)
+        fns = w[wl.f + j * S] * ns if raoftc and ns > l1 else w[wl.f + j * S] * ns * ns               # (37) / (68)
+        dxc[o + j * S] = (fns - lp[ll.a + j * S] * xc[dh + j * S]) / lp[ll.Gamma_d + j * S]              # d -> d_hat
 
 
 def law_initial_state(lp, xc, dxc, sig, w, wl):

@@ -29,6 +29,10 @@ def _fmt(arr) -> str:
 
 
 def _vec(label, value, size, positive=True, allow_zero=False):
+    if type(value) is float or type(value) is int:       # the common case, without numpy's overhead (batches)
+        v = float(value)
+        if math.isfinite(v) and (not positive or v > 0 or (allow_zero and v == 0)):
+            return np.full(size, v)
     arr = np.broadcast_to(np.asarray(value, float), (size,)) if np.ndim(value) == 0 else np.asarray(value, float)
     if arr.shape != (size,):
         raise ValueError(f"{label}: needs {size} diagonal entries, got {_fmt(np.asarray(value, float))}")

@@ -62,6 +62,12 @@ def adjusting_time(t, e, band, t_on):
 def overshoot(t, e, band, t_on):
     """max |e| after e's first zero crossing and before the adjusting time; 0 if no crossing."""
     ta, code = adjusting_time(t, e, band, t_on)
+    return _overshoot_until(t, e, ta, code)
+
+
+@njit(nrt=False)
+def _overshoot_until(t, e, ta, code):
+    """:func:`overshoot` given the adjusting time (ta, code)."""
     if code != OK:
         return math.nan, NOT_MET_NO_ADJUST
     i0 = -1
@@ -96,6 +102,12 @@ def recovery_time(t, e, band, t_off):
 def max_deviation(t, e, band, t_on, t_off):
     """max |e| from the start of the disturbance to the end of the recovery (or of the run)."""
     tr, code = recovery_time(t, e, band, t_off)
+    return _max_deviation_until(t, e, t_on, t_off, tr, code)
+
+
+@njit(nrt=False)
+def _max_deviation_until(t, e, t_on, t_off, tr, code):
+    """:func:`max_deviation` given the recovery time (tr, code)."""
     t_end = t[t.shape[0] - 1] if code != OK else t_off + tr
     m = -1.0
     for k in range(t.shape[0]):
@@ -145,9 +157,9 @@ def table1_row(t, E, U, amp, band_frac, t_on, t_off, sample, vals, codes):
         band = band_frac * amp[i]
         o = 7 * i
         vals[o], codes[o] = adjusting_time(t, e, band, t_on)
-        vals[o + 1], codes[o + 1] = overshoot(t, e, band, t_on)
+        vals[o + 1], codes[o + 1] = _overshoot_until(t, e, vals[o], codes[o])
         vals[o + 2], codes[o + 2] = recovery_time(t, e, band, t_off)
-        vals[o + 3], codes[o + 3] = max_deviation(t, e, band, t_on, t_off)
+        vals[o + 3], codes[o + 3] = _max_deviation_until(t, e, t_on, t_off, vals[o + 2], codes[o + 2])
         m = 0.0
         for k in range(N):
             m = max(m, abs(U[k, i]))
@@ -155,26 +167,36 @@ def table1_row(t, E, U, amp, band_frac, t_on, t_off, sample, vals, codes):
         for k in range(N):
             sq[k] = e[k] * e[k]
         vals[o + 5], codes[o + 5] = rms_trapz(t, sq), OK
-        vals[o + 6], codes[o + 6] = _rms_tab(t, e, sample), OK
     for k in range(N):
         acc = 0.0
         for i in range(n):
             acc += E[k, i] * E[k, i]
         sq[k] = acc
     vals[7 * n], codes[7 * n] = rms_trapz(t, sq), OK
-    vals[7 * n + 1], codes[7 * n + 1] = _rms_tab_all(t, E, sample), OK
-
-
-@njit
-def _rms_tab(t, e, sample):
-    """sqrt(sum_k e(t_k)^2 / T) with e linearly interpolated at 1-ms (``sample``) instants."""
-    return _rms_tab_all(t, e.copy().reshape((e.shape[0], 1)), sample)
+    acc = _rms_tab_sums(t, E, sample, sq)        # one pass for every joint and for all (sq: per joint)
+    T = t[N - 1] - t[0]
+    for i in range(n):
+        vals[7 * i + 6], codes[7 * i + 6] = math.sqrt(sq[i] / T), OK
+    vals[7 * n + 1], codes[7 * n + 1] = math.sqrt(acc / T), OK
 
 
 @njit(nrt=False)
 def _rms_tab_all(t, E, sample):
+    """sqrt(sum_k ||e(t_k)||^2 / T) with e linearly interpolated at 1-ms (``sample``) instants."""
+    return math.sqrt(_rms_tab_sums(t, E, sample, E[0, :0]) / (t[t.shape[0] - 1] - t[0]))
+
+
+@njit(nrt=False)
+def _rms_tab_sums(t, E, sample, per_joint):
+    """sum_k ||e(t_k)||^2 over the ``sample`` instants t_k, e interpolated linearly; per_joint[i] (when it has
+    E.shape[1] entries) gets joint i's sum."""
     t0 = t[0]
     tN = t[t.shape[0] - 1]
+    n = E.shape[1]
+    keep = per_joint.shape[0] >= n
+    if keep:
+        for i in range(n):
+            per_joint[i] = 0.0
     nk = int(math.floor((tN - t0) / sample + 0.5)) + 1
     acc = 0.0
     j = 0
@@ -183,10 +205,12 @@ def _rms_tab_all(t, E, sample):
         while j < t.shape[0] - 2 and t[j + 1] < tk:
             j += 1
         w = min(max((tk - t[j]) / (t[j + 1] - t[j]), 0.0), 1.0)
-        for i in range(E.shape[1]):
+        for i in range(n):
             v = (1.0 - w) * E[j, i] + w * E[j + 1, i]
             acc += v * v
-    return math.sqrt(acc / (tN - t0))
+            if keep:
+                per_joint[i] += v * v
+    return acc
 
 
 def compile_kernels() -> None:

@@ -125,7 +125,7 @@ def plant_rhs(pp, x, dx, do, w, wl):
 
 
 @njit(nrt=False)
-def plant_kernel(pp, x, dx, do, w, l, S_, code_, kind_, n_, n_par_, n_mc_):
+def plant_kernel(pp, x, dx, do, w, l, S_, code_, kind_, n_, n_par_, n_mc_, trig_in_law=False):
     """Right-hand side of eqs. (1)-(3) with w = -tau_d (22); writes dx[do:do + 4n].
 
     q'' = M^-1 (Z + tau_d - C q' - G),  theta'' = J^-1 (u - Z - f),  Z = K (theta - q).
@@ -134,7 +134,9 @@ def plant_kernel(pp, x, dx, do, w, l, S_, code_, kind_, n_, n_par_, n_mc_):
     x = (q, theta, q', theta') at row 0; u and tau_d are read from the work space w.
     Compiled for the dimensions given (literal ints from the engine, or :func:`plant_rhs`).
     Lanes (flexjoint/_layout.py): entry k at l + k S_, ``do`` in rows; code_ as
-    law_kernel's (its CODE_COULOMB bit says whether any F_c != 0).
+    law_kernel's (its CODE_COULOMB bit says whether any F_c != 0).  ``trig_in_law``: the law's trig block
+    (w at wl.tl) already holds cos, sin of this q (engine.closed_loop_kernel: the law measures q exactly), so
+    it is read there instead of computed again (three sin/cos pairs fewer per right-hand side).
     """
     S = S_
     wl = work_layout(n_, n_par_, n_mc_, S, l)
@@ -142,10 +144,12 @@ def plant_kernel(pp, x, dx, do, w, l, S_, code_, kind_, n_, n_par_, n_mc_):
     n = pl.n
     db = l + do * S
     coulomb = (code_ & CODE_COULOMB) != 0 or (code_ & CODE_GIVEN) == 0
-    rigid_trig(kind_, x, l, w, wl.tp, S)                                          # cos, sin of q
-    rigid_M(kind_, pp, pl.P, w, wl.tp, w, wl.M, S)                                # M(q)
-    rigid_Cv(kind_, pp, pl.P, w, wl.tp, x, l + 2 * n * S, x, l + 2 * n * S, w, wl.pa, S)  # C(q, q') q'
-    rigid_G(kind_, pp, pl.P, pp, pl.mc, w, wl.tp, w, wl.pb, S)                    # G(q)
+    tp = wl.tl if trig_in_law else wl.tp
+    if not trig_in_law:
+        rigid_trig(kind_, x, l, w, tp, S)                                         # cos, sin of q
+    rigid_M(kind_, pp, pl.P, w, tp, w, wl.M, S)                                   # M(q)
+    rigid_Cv(kind_, pp, pl.P, w, tp, x, l + 2 * n * S, x, l + 2 * n * S, w, wl.pa, S)  # C(q, q') q'
+    rigid_G(kind_, pp, pl.P, pp, pl.mc, w, tp, w, wl.pb, S)                       # G(q)
     for i in range(n):
         q_i = x[l + i * S]
         thd = x[l + (3 * n + i) * S]

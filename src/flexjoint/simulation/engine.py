@@ -63,7 +63,7 @@ def closed_loop_kernel(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, in
     full = (1 if code_ & CODE_FULL_STATE else 0) if code_ & CODE_GIVEN else int(lp[l + S_])
     load_measurement(full, n, x, w, wl, l, S_)
     law_kernel(lp, x, 4 * n, dx, do + 4 * n, sig, so, w, l, S_, code_, kind_, n_, n_par_, n_mc_)
-    plant_kernel(pp, x, dx, do, w, l, S_, code_, kind_, n_, n_par_, n_mc_)
+    plant_kernel(pp, x, dx, do, w, l, S_, code_, kind_, n_, n_par_, n_mc_, True)    # the law measured q exactly
 
 
 @njit(nrt=False)

@@ -35,7 +35,8 @@ LANES = 8
 
 @njit(nrt=False)
 def lane_rows(buf, n, n_par, n_mc):
-    """Row offsets of the lane buffer: x, x of the stage, RK4 slopes, plant, law, signals, work; and the rows in all.
+    """Row offsets of the lane buffer: x, x of the stage, the RK4 sum of slopes, the stage's slope, plant, law,
+    signals, work; and the rows in all.
 
     ``buf``: any array of 16 entries or more (the layouts read its head).
     """
@@ -44,12 +45,13 @@ def lane_rows(buf, n, n_par, n_mc):
     nlp = law_layout_dims(buf, n, n_par, n_mc).size
     X = 0
     XT = X + nx
-    KK = XT + nx
-    PP = KK + 4 * nx
+    ACC = XT + nx
+    DX = ACC + nx
+    PP = DX + nx
     LP = PP + npp
     SG = LP + nlp
     WK = SG + N_SIGNALS * n
-    return nx, X, XT, KK, PP, LP, SG, WK, WK + work_layout(n, n_par, n_mc).size
+    return nx, X, XT, ACC, DX, PP, LP, SG, WK, WK + work_layout(n, n_par, n_mc).size
 
 
 @njit(nrt=False)
@@ -67,28 +69,73 @@ def _lane_inputs(t, seg, mem, RP, LEVELS, DP, shared, tmp, buf, W, ref_row, tau_
 
 
 @njit(nrt=False, inline=False)
-def lanes_rhs(t, buf, seg, tmp, levels0, st, W_, code_, kind_, n_, n_par_, n_mc_):
-    """Stage ``st``'s right-hand side of every lane: the loop that LLVM vectorises.
+def lanes_rhs(t, buf, seg, tmp, levels0, W_, code_, kind_, n_, n_par_, n_mc_):
+    """The right-hand side of every lane at its stage state (XT rows) -> DX rows: the loop that LLVM vectorises.
 
     A function of its own, so that nothing in the loop is live after it, and
-    with every operand a slice of one buffer, so that LLVM sees the rows'
-    constant offsets and proves the lanes independent (the length test below
-    lets it drop numba's clamping of the slices' starts; without it the loop
-    stayed scalar).
+    with every operand a slice of one buffer at a constant offset, so that
+    LLVM proves the lanes independent without run-time checks (which it does
+    not emit for a trip count this small).  The length test lets LLVM drop
+    numba's clamping of the slices' starts (with it the loop stayed scalar).
     """
     W = W_
-    nx, X, XT, KK, PP, LP_, SG, WK, rows = lane_rows(buf, n_, n_par_, n_mc_)
+    nx, X, XT, ACC, DX, PP, LP_, SG, WK, rows = lane_rows(buf, n_, n_par_, n_mc_)
     if buf.shape[0] < rows * W:
         return                                       # never (lanes_run's buffer); it tells LLVM the slices' offsets
     xs = buf[XT * W:]
-    kks = buf[KK * W:]
+    dxs = buf[DX * W:]
     pps = buf[PP * W:]
     lps = buf[LP_ * W:]
     sgs = buf[SG * W:]
     wks = buf[WK * W:]
     for l in range(W):
-        closed_loop_kernel(t, xs, seg, pps, lps, tmp, levels0, tmp, kks, st * nx, sgs, 0, wks, False,
+        closed_loop_kernel(t, xs, seg, pps, lps, tmp, levels0, tmp, dxs, 0, sgs, 0, wks, False,
                            l, W, code_, kind_, n_, n_par_, n_mc_)
+
+
+@njit(nrt=False)
+def _rk4_combine(buf, st, a, W_, n_, n_par_, n_mc_):
+    """After stage st: add its slope (DX) to the RK4 sum (ACC) with weight 1, 2, 2, 1 and set the next stage's
+    state XT = x + a DX.  The sum is (((k1 + 2 k2) + 2 k3) + k4), as engine.rk4_core's, operation for operation."""
+    W = W_
+    nx, X, XT, ACC, DX, PP, LP_, SG, WK, rows = lane_rows(buf, n_, n_par_, n_mc_)
+    if buf.shape[0] < rows * W:
+        return
+    x = buf[X * W:]
+    xt = buf[XT * W:]
+    acc = buf[ACC * W:]
+    dx = buf[DX * W:]
+    m = nx * W
+    if st == 0:
+        for k in range(m):
+            acc[k] = dx[k]
+            xt[k] = x[k] + a * dx[k]
+    elif st < 3:
+        for k in range(m):
+            acc[k] = acc[k] + 2.0 * dx[k]
+            xt[k] = x[k] + a * dx[k]
+    else:
+        for k in range(m):
+            acc[k] = acc[k] + dx[k]
+
+
+@njit(nrt=False)
+def _rk4_update(buf, h6, blowup, W_, n_, n_par_, n_mc_):
+    """x += h/6 (RK4 sum) and XT = x, for every lane; returns how many entries left the bounds (all lanes)."""
+    W = W_
+    nx, X, XT, ACC, DX, PP, LP_, SG, WK, rows = lane_rows(buf, n_, n_par_, n_mc_)
+    if buf.shape[0] < rows * W:
+        return 0
+    x = buf[X * W:]
+    xt = buf[XT * W:]
+    acc = buf[ACC * W:]
+    bad = 0
+    for k in range(nx * W):
+        xi = x[k] + h6 * acc[k]
+        x[k] = xi
+        xt[k] = xi
+        bad += 0 if abs(xi) < (blowup if k < 4 * n_ * W else math.inf) else 1
+    return bad
 
 
 @njit(nrt=False)
@@ -103,9 +150,8 @@ def lanes_run(buf, tmp, levels0, mem, PPs, LP, RP, LEVELS, DP, X0, shared, bound
     """
     W = W_
     n = n_
-    nx, X, XT, KK, PP, LP_, SG, WK, _rows = lane_rows(buf, n_, n_par_, n_mc_)
+    nx, X, XT, ACC, DX, PP, LP_, SG, WK, _rows = lane_rows(buf, n_, n_par_, n_mc_)
     wl = work_layout(n_, n_par_, n_mc_)          # rows (the lanes' offsets are l + row W)
-    kks = buf[KK * W:]
     wks = buf[WK * W:]
     npp = PPs.shape[2]
     for l in range(W):
@@ -113,6 +159,7 @@ def lanes_run(buf, tmp, levels0, mem, PPs, LP, RP, LEVELS, DP, X0, shared, bound
         status[l] = STATUS_OK
         for k in range(nx):
             buf[(X + k) * W + l] = X0[b, k]
+            buf[(XT + k) * W + l] = X0[b, k]
         for k in range(LP.shape[1]):
             buf[(LP_ + k) * W + l] = LP[b, k]
     alive = W
@@ -131,18 +178,10 @@ def lanes_run(buf, tmp, levels0, mem, PPs, LP, RP, LEVELS, DP, X0, shared, bound
             t = bounds[nseg] if final else t0 + j * h
             for st in range(4):
                 c = 0.0 if st == 0 else (1.0 if st == 3 else 0.5)
-                if st == 0:
-                    for k in range(nx * W):
-                        buf[XT * W + k] = buf[X * W + k]
-                else:
-                    a = c * h
-                    o = (st - 1) * nx * W
-                    for k in range(nx * W):
-                        buf[XT * W + k] = buf[X * W + k] + a * kks[o + k]
                 if st != 2:                          # stage 3 is at stage 2's time (as engine.rk4_core)
                     _lane_inputs(t + c * h, seg, mem, RP, LEVELS, DP, shared, tmp, buf, W, WK + wl.ref,
                                  WK + wl.tau_d, n)
-                lanes_rhs(t + c * h, buf, seg, tmp, levels0, st, W_, code_, kind_, n_, n_par_, n_mc_)
+                lanes_rhs(t + c * h, buf, seg, tmp, levels0, W_, code_, kind_, n_, n_par_, n_mc_)
                 if st == 0:
                     T_out[r] = t
                     for l in range(W):
@@ -154,16 +193,18 @@ def lanes_run(buf, tmp, levels0, mem, PPs, LP, RP, LEVELS, DP, X0, shared, bound
                     r += 1
                     if final:
                         break
+                cn = 1.0 if st == 2 else 0.5             # the next stage's c
+                _rk4_combine(buf, st, cn * h, W_, n_, n_par_, n_mc_)
             if final:
                 break
-            h6 = h / 6.0
-            o1 = nx * W
-            for k in range(nx * W):
-                buf[X * W + k] += h6 * (kks[k] + 2.0 * kks[o1 + k] + 2.0 * kks[2 * o1 + k] + kks[3 * o1 + k])
+            nbad = _rk4_update(buf, h / 6.0, blowup, W_, n_, n_par_, n_mc_)
+            if nbad == 0 and alive == W:
+                continue
             for l in range(W):
                 if status[l] != STATUS_OK:
                     for k in range(nx):              # a finite state, so the lane's arithmetic stays finite
                         buf[(X + k) * W + l] = X0[mem[l], k]
+                        buf[(XT + k) * W + l] = X0[mem[l], k]
                     continue
                 bad = -1
                 for i in range(nx):
