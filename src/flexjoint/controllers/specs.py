@@ -29,10 +29,11 @@ def _fmt(arr) -> str:
 
 
 def _vec(label, value, size, positive=True, allow_zero=False):
+    """``value`` (a scalar for every entry, or ``size`` entries) checked: a float, or an array of ``size``."""
     if type(value) is float or type(value) is int:       # the common case, without numpy's overhead (batches)
         v = float(value)
         if math.isfinite(v) and (not positive or v > 0 or (allow_zero and v == 0)):
-            return np.full(size, v)
+            return v
     arr = np.broadcast_to(np.asarray(value, float), (size,)) if np.ndim(value) == 0 else np.asarray(value, float)
     if arr.shape != (size,):
         raise ValueError(f"{label}: needs {size} diagonal entries, got {_fmt(np.asarray(value, float))}")
@@ -106,13 +107,13 @@ class _LawSpec:
         )
         vals.update(self._specific(n, n_par))
         sizes = law_block_sizes(n, n_par, len(rig.mc))
-        head = [float(vals[h]) for h in LAW_HEADER]
-        blocks = []
+        lp = np.empty(len(LAW_HEADER) + sum(sizes.values()))
+        lp[:len(LAW_HEADER)] = [vals[h] for h in LAW_HEADER]
+        o = len(LAW_HEADER)
         for b in LAW_BLOCKS:
-            arr = np.asarray(vals[b], float).ravel()
-            assert arr.size == sizes[b], (b, arr.size, sizes[b])
-            blocks.append(arr)
-        return np.concatenate([np.array(head), *blocks])
+            lp[o:o + sizes[b]] = vals[b]          # a float fills the block; an array must have its size
+            o += sizes[b]
+        return lp
 
     def settings(self) -> dict:
         """Every field, as plain data (for the JSON of a run)."""
@@ -217,7 +218,7 @@ class RAC(_LawSpec):
         one = np.ones(n)
         hf = _vec("controller.h0_filter", self.h0_filter, n)
         return dict(
-            lam_c=float(self.lambda_c), m1=1.0, l1=1.0, A1=one, B1=one, A2=hf, B2=hf.copy(),
+            lam_c=float(self.lambda_c), m1=1.0, l1=1.0, A1=one, B1=one, A2=hf, B2=hf,
             kp=np.zeros(n), kv=np.zeros(n),
             fast_gains=laws.FAST_CONSTANT, reading=laws.READING_IMPLEMENTABLE,
             regressor=_choice("controller.regressor", self.regressor, REGRESSORS),

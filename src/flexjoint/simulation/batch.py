@@ -94,12 +94,11 @@ def batch_kernel(PP3, LP, RP, bounds, steps, LEVELS, DP, X0, shared, MEM, NREAL,
                     VALS[b, j] = math.nan
                     CODES[b, j] = -1
                 continue
-            E = np.empty((R, n))
-            U = np.empty((R, n))
+            E = Q_out[l]                  # e = q_d - q, in place of q
+            U = U_out[l]
             for kk in range(R):
                 for i in range(n):
-                    E[kk, i] = QD_out[l, kk, i] - Q_out[l, kk, i]
-                    U[kk, i] = U_out[l, kk, i]
+                    E[kk, i] = QD_out[l, kk, i] - E[kk, i]
             mk.table1_row(T_out, E, U, AMP[b], ms[0], ms[1], ms[2], ms[3], VALS[b], CODES[b])
             if dec_every > 0:
                 rr = 0
@@ -159,24 +158,39 @@ def run_batch(runs, *, T: float = 3.0, dt: float = 5e-4, metrics: MetricSettings
                              f"(got {edges} and {d.edges(T)}); split the batch by disturbance timing")
     bounds, steps = time_grid(T, dt, edges + [float(t) for t, _ in runs[0].plant_changes])
     from .simulate import plant_segments
-    bounds_, _ = time_grid(T, dt, edges + [float(t) for t, _ in runs[0].plant_changes])
     for r in runs:
         if [float(t) for t, _ in r.plant_changes] != [float(t) for t, _ in runs[0].plant_changes]:
             raise ValueError("batch: every run needs the same plant-change times; split the batch")
-    PP3 = np.ascontiguousarray(np.stack([plant_segments(r.plant, r.plant_changes, bounds_) for r in runs]))
-    PP = _stack([r.plant.kernel() for r in runs], "robot")
+    # Objects that members share (one reference, one disturbance, often one plant) are packed once.
+    memo: dict = {}
+
+    def once(tag, obj, fn):
+        key = (tag, id(obj))
+        if key not in memo:
+            memo[key] = fn(obj)
+        return memo[key]
+
+    mids = [0.5 * (a + b) for a, b in zip(bounds[:-1], bounds[1:])]
+    PP = _stack([once("plant", r.plant, lambda p: p.kernel()) for r in runs], "robot")
+    PP3 = np.repeat(PP[:, None, :], len(steps), axis=1)         # the plant of every segment
+    for i, r in enumerate(runs):
+        if r.plant_changes:
+            segs = plant_segments(r.plant, r.plant_changes, bounds)
+            if segs.shape != PP3[i].shape:
+                raise ValueError("batch: a changed plant must have the robot layout of the batch's plants")
+            PP3[i] = segs
     LP = _stack([r.controller.kernel(r.nominal or r.plant) for r in runs], "controller")
-    RP = _stack([r.reference.kernel() for r in runs], "reference")
-    LEVELS = np.ascontiguousarray(np.stack([np.array([d.level(0.5 * (a + b)) for a, b in zip(bounds[:-1], bounds[1:])])
+    RP = _stack([once("ref", r.reference, lambda x: x.kernel()) for r in runs], "reference")
+    LEVELS = np.ascontiguousarray(np.stack([once("lev", d, lambda d: np.array([d.level(m) for m in mids]))
                                             for d in dists]))
-    DP = _stack([np.concatenate(d.sine_arrays()) for d in dists], "disturbance")
+    DP = _stack([once("sin", d, lambda d: np.concatenate(d.sine_arrays())) for d in dists], "disturbance")
     X0 = []
     for r, pp, lp, rp in zip(runs, PP, LP, RP):
-        xp0 = r.plant.rest_state(np.zeros(n)) if r.x0 is None else np.asarray(r.x0, float)
+        xp0 = once("rest", r.plant, lambda p: p.rest_state(np.zeros(n))) if r.x0 is None else np.asarray(r.x0, float)
         X0.append(np.concatenate([xp0, initial_controller_state(pp, lp, rp, xp0)]))
     X0 = _stack(X0, "state")
     if amplitude is None:
-        AMP = np.ascontiguousarray(np.vstack([r.reference.peak_amplitude() for r in runs]))
+        AMP = np.ascontiguousarray(np.vstack([once("amp", r.reference, lambda x: x.peak_amplitude()) for r in runs]))
     else:
         AMP = np.ascontiguousarray(np.broadcast_to(np.asarray(amplitude, float), (len(runs), n)).copy())
     ms = np.array([metrics.band_frac, metrics.t_dist_on, metrics.t_dist_off, metrics.rms_sample], float)

@@ -95,8 +95,9 @@ def lanes_rhs(t, buf, seg, tmp, levels0, W_, code_, kind_, n_, n_par_, n_mc_):
 
 @njit(nrt=False)
 def _rk4_combine(buf, st, a, W_, n_, n_par_, n_mc_):
-    """After stage st: add its slope (DX) to the RK4 sum (ACC) with weight 1, 2, 2, 1 and set the next stage's
-    state XT = x + a DX.  The sum is (((k1 + 2 k2) + 2 k3) + k4), as engine.rk4_core's, operation for operation."""
+    """After stage st < 3: add its slope (DX) to the RK4 sum (ACC) with weight 1, 2, 2 and set the next stage's
+    state XT = x + a DX.  The sum is (((k1 + 2 k2) + 2 k3) + k4), as engine.rk4_core's, operation for operation
+    (k4 is added by :func:`_rk4_update`)."""
     W = W_
     nx, X, XT, ACC, DX, PP, LP_, SG, WK, rows = lane_rows(buf, n_, n_par_, n_mc_)
     if buf.shape[0] < rows * W:
@@ -110,18 +111,16 @@ def _rk4_combine(buf, st, a, W_, n_, n_par_, n_mc_):
         for k in range(m):
             acc[k] = dx[k]
             xt[k] = x[k] + a * dx[k]
-    elif st < 3:
+    else:
         for k in range(m):
             acc[k] = acc[k] + 2.0 * dx[k]
             xt[k] = x[k] + a * dx[k]
-    else:
-        for k in range(m):
-            acc[k] = acc[k] + dx[k]
 
 
 @njit(nrt=False)
 def _rk4_update(buf, h6, blowup, W_, n_, n_par_, n_mc_):
-    """x += h/6 (RK4 sum) and XT = x, for every lane; returns how many entries left the bounds (all lanes)."""
+    """x += h/6 (RK4 sum + k4, k4 in DX) and XT = x, for every lane; returns how many entries left the bounds
+    (all lanes together)."""
     W = W_
     nx, X, XT, ACC, DX, PP, LP_, SG, WK, rows = lane_rows(buf, n_, n_par_, n_mc_)
     if buf.shape[0] < rows * W:
@@ -129,9 +128,10 @@ def _rk4_update(buf, h6, blowup, W_, n_, n_par_, n_mc_):
     x = buf[X * W:]
     xt = buf[XT * W:]
     acc = buf[ACC * W:]
+    dx = buf[DX * W:]
     bad = 0
     for k in range(nx * W):
-        xi = x[k] + h6 * acc[k]
+        xi = x[k] + h6 * (acc[k] + dx[k])
         x[k] = xi
         xt[k] = xi
         bad += 0 if abs(xi) < (blowup if k < 4 * n_ * W else math.inf) else 1
@@ -193,8 +193,9 @@ def lanes_run(buf, tmp, levels0, mem, PPs, LP, RP, LEVELS, DP, X0, shared, bound
                     r += 1
                     if final:
                         break
-                cn = 1.0 if st == 2 else 0.5             # the next stage's c
-                _rk4_combine(buf, st, cn * h, W_, n_, n_par_, n_mc_)
+                if st < 3:
+                    cn = 1.0 if st == 2 else 0.5         # the next stage's c
+                    _rk4_combine(buf, st, cn * h, W_, n_, n_par_, n_mc_)
             if final:
                 break
             nbad = _rk4_update(buf, h / 6.0, blowup, W_, n_, n_par_, n_mc_)
