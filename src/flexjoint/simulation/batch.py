@@ -57,8 +57,9 @@ class BatchResult:
 
 @njit(parallel=True)
 def batch_kernel(PP3, LP, RP, bounds, steps, LEVELS, DP, X0, shared, MEM, NREAL, blowup, AMP, ms, dec_every, DEC,
-                 VALS, CODES, STATUS, TFAIL, IFAIL, W_, code_, kind_, n_, n_par_, n_mc_):
-    """Run every group g of W_ members in SIMD lanes (prange over g): RK4 runs, Table I rows, decimated e and u.
+                 VALS, CODES, STATUS, TFAIL, IFAIL, threads, W_, code_, kind_, n_, n_par_, n_mc_):
+    """Run every group g of W_ members in SIMD lanes: RK4 runs, Table I rows, decimated e and u.  A prange over
+    the threads, each with its work arrays, runs groups th, th + nth, ... (their costs are alike).
 
     Group g's lane l is member MEM[g, l]; its first NREAL[g] lanes are members
     of their own, the rest repeat one (their results are dropped).  (W_, code_):
@@ -73,40 +74,41 @@ def batch_kernel(PP3, LP, RP, bounds, steps, LEVELS, DP, X0, shared, MEM, NREAL,
     n = n_
     W = W_
     rows = lane_rows(LP[0], n_, n_par_, n_mc_)[-1]
-    for g in prange(G):
-        buf = np.zeros(rows * W)
-        T_out = np.zeros(R)
-        Q_out = np.zeros((W, R, n))       # q, u and q_d only: the metrics need e = q_d - q and u
-        U_out = np.zeros((W, R, n))
-        QD_out = np.zeros((W, R, n))
+    nth = max(1, min(threads, G))
+    for th in prange(nth):                # one set of work arrays per thread, groups th, th + nth, ...
+        buf = np.empty(rows * W)
+        T_out = np.empty(R)
+        E_out = np.empty((W, R, n))       # e = q_d - q and u only: what the metrics need
+        U_out = np.empty((W, R, n))
         st = np.zeros(W, dtype=np.int64)
         tf = np.zeros(W)
         fi = np.full(W, -1, dtype=np.int64)
-        lanes_run(buf, np.zeros(4 * n), np.zeros((1, n)), MEM[g], PP3, LP, RP, LEVELS, DP, X0, shared, bounds, steps, blowup, T_out, Q_out, U_out,
-                  QD_out, st, tf, fi, W_, code_, kind_, n_, n_par_, n_mc_)
-        for l in range(NREAL[g]):
-            b = MEM[g, l]
-            STATUS[b] = st[l]
-            if st[l] != STATUS_OK:
-                TFAIL[b] = tf[l]
-                IFAIL[b] = fi[l]
-                for j in range(VALS.shape[1]):
-                    VALS[b, j] = math.nan
-                    CODES[b, j] = -1
-                continue
-            E = Q_out[l]                  # e = q_d - q, in place of q
-            U = U_out[l]
-            for kk in range(R):
-                for i in range(n):
-                    E[kk, i] = QD_out[l, kk, i] - E[kk, i]
-            mk.table1_row(T_out, E, U, AMP[b], ms[0], ms[1], ms[2], ms[3], VALS[b], CODES[b])
-            if dec_every > 0:
-                rr = 0
-                for kk in range(0, R, dec_every):
-                    for i in range(n):
-                        DEC[b, rr, i] = E[kk, i]
-                        DEC[b, rr, n + i] = U[kk, i]
-                    rr += 1
+        tmp = np.zeros(4 * n)
+        levels0 = np.zeros((1, n))
+        for g in range(th, G, nth):
+            buf[:] = 0.0
+            lanes_run(buf, tmp, levels0, MEM[g], PP3, LP, RP, LEVELS, DP, X0, shared, bounds, steps, blowup,
+                      T_out, E_out, U_out, st, tf, fi, W_, code_, kind_, n_, n_par_, n_mc_)
+            for l in range(NREAL[g]):
+                b = MEM[g, l]
+                STATUS[b] = st[l]
+                if st[l] != STATUS_OK:
+                    TFAIL[b] = tf[l]
+                    IFAIL[b] = fi[l]
+                    for j in range(VALS.shape[1]):
+                        VALS[b, j] = math.nan
+                        CODES[b, j] = -1
+                    continue
+                E = E_out[l]
+                U = U_out[l]
+                mk.table1_row(T_out, E, U, AMP[b], ms[0], ms[1], ms[2], ms[3], VALS[b], CODES[b])
+                if dec_every > 0:
+                    rr = 0
+                    for kk in range(0, R, dec_every):
+                        for i in range(n):
+                            DEC[b, rr, i] = E[kk, i]
+                            DEC[b, rr, n + i] = U[kk, i]
+                        rr += 1
 
 
 def lane_groups(idx, W: int):
@@ -232,7 +234,8 @@ def run_batch(runs, *, T: float = 3.0, dt: float = 5e-4, metrics: MetricSettings
             MEM = np.ascontiguousarray(np.vstack([m for _, m, _ in groups[a:b]]))
             NREAL = np.concatenate([r for _, _, r in groups[a:b]])
             call_with_dims(batch_kernel, PP3, LP, RP, bounds, steps, LEVELS, DP, X0, shared, MEM, NREAL,
-                           float(blowup), AMP, ms, dec, DEC, VALS, CODES, STATUS, TFAIL, IFAIL, W, code,
+                           float(blowup), AMP, ms, dec, DEC, VALS, CODES, STATUS, TFAIL, IFAIL,
+                           numba.get_num_threads(), W, code,
                            *dims(PP3[0, 0]), extra=2)
             done += int(NREAL.sum())
             a = b

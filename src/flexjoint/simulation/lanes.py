@@ -139,9 +139,10 @@ def _rk4_update(buf, h6, blowup, W_, n_, n_par_, n_mc_):
 
 
 @njit(nrt=False)
-def lanes_run(buf, tmp, levels0, mem, PPs, LP, RP, LEVELS, DP, X0, shared, bounds, steps, blowup, T_out, Q_out,
-              U_out, QD_out, status, t_fail, i_fail, W_, code_, kind_, n_, n_par_, n_mc_):
-    """RK4 of W_ members (lane l: member mem[l]) in lockstep; records q, u, q_d of lane l at Q_out[l] ...
+def lanes_run(buf, tmp, levels0, mem, PPs, LP, RP, LEVELS, DP, X0, shared, bounds, steps, blowup, T_out, E_out,
+              U_out, status, t_fail, i_fail, W_, code_, kind_, n_, n_par_, n_mc_):
+    """RK4 of W_ members (lane l: member mem[l]) in lockstep; records e = q_d - q and u of lane l at E_out[l],
+    U_out[l] (what the metrics read).
 
     ``buf``: zeros, lane_rows(...)[-1] * W_ entries; ``tmp``: 4 n entries; ``levels0``: (1, n).
     Allocates nothing (compiled without numba's runtime, as engine.rk4_core).  Per lane: status (STATUS_OK or
@@ -187,9 +188,8 @@ def lanes_run(buf, tmp, levels0, mem, PPs, LP, RP, LEVELS, DP, X0, shared, bound
                     for l in range(W):
                         if status[l] == STATUS_OK:
                             for i in range(n):
-                                Q_out[l, r, i] = buf[(X + i) * W + l]
+                                E_out[l, r, i] = wks[(wl.ref + i) * W + l] - buf[(X + i) * W + l]
                                 U_out[l, r, i] = wks[(wl.u + i) * W + l]
-                                QD_out[l, r, i] = wks[(wl.ref + i) * W + l]
                     r += 1
                     if final:
                         break
