@@ -250,18 +250,16 @@ def run_batch(runs, *, T: float = 3.0, dt: float = 5e-4, metrics: MetricSettings
         print(file=sys.stderr)
 
     snames = state_names(n, int(LP[0, 4]))
-    rows = []
-    for i, r in enumerate(runs):
-        row = dict(r.params)
-        row["controller"] = r.controller.name
-        diverged = STATUS[i] != STATUS_OK
-        row["diverged"] = bool(diverged)
-        row["t_diverged"] = float(TFAIL[i]) if diverged else np.nan
-        row["diverged_signal"] = snames[IFAIL[i]] if diverged else ""
-        for j, name in enumerate(names):
-            row[name] = VALS[i, j] if CODES[i, j] == mk.OK else np.nan
-        rows.append(row)
-    table = pd.DataFrame(rows)
+    diverged = STATUS != STATUS_OK
+    out = {"controller": [r.controller.name for r in runs], "diverged": diverged,
+           "t_diverged": np.where(diverged, TFAIL, np.nan),
+           "diverged_signal": [snames[IFAIL[i]] if diverged[i] else "" for i in range(N)]}
+    for j, name in enumerate(names):
+        out[name] = np.where(CODES[:, j] == mk.OK, VALS[:, j], np.nan)
+    table = pd.DataFrame([r.params for r in runs])      # one row per run: its params, then what it gave
+    for key in [k for k in out if k in table.columns]:  # a param named like an output gives way, in its place
+        table[key] = out.pop(key)
+    table = pd.concat([table, pd.DataFrame(out)], axis=1)
     t_sig = None
     if dec:
         t_full = np.concatenate([np.concatenate([np.linspace(a, b, s, endpoint=False)
