@@ -270,8 +270,14 @@ def main(argv=None):
     for nrun in (args.batch // 4, args.batch // 2, args.batch):
         runs = batch_runs(nrun)
         run_batch(runs[:4], T=T, dt=5e-4)       # warm-up / compile
-        out = run_batch(runs, T=T, dt=5e-4)
-        batch.append((nrun, out.wall_s, nrun / out.wall_s, int(out.table["diverged"].sum())))
+        whole, inner = [], []
+        for _ in range(args.repeat):            # the whole call: packing the runs, the runs, the table
+            t0 = time.perf_counter()
+            out = run_batch(runs, T=T, dt=5e-4)
+            whole.append(time.perf_counter() - t0)
+            inner.append(out.wall_s)
+        w = statistics.median(whole)
+        batch.append((nrun, w, nrun / w, int(out.table["diverged"].sum()), statistics.median(inner)))
 
     say("(e) flexjoint paper processes ...")
     cold = paper_process(cold=True)
@@ -296,19 +302,22 @@ def main(argv=None):
     lines.append("")
     lines.append(f"(d) batches of paper-scenario runs (RA-OFTC, K in {{5e3, 1e4, 3e4}}, P within +-20 %, "
                  f"K_s and Lambda varied), dt = 5e-4, {os.cpu_count()} cores:\n")
+    lines.append("Wall time of the whole `run_batch` call (packing the runs, the runs and their Table I rows, "
+                 f"the table), median of {args.repeat}; in brackets the compiled part alone.\n")
     lines.append("| runs | wall (s) | runs per second | diverged |")
     lines.append("|---|---|---|---|")
-    for nrun, w, rate, nd in batch:
-        lines.append(f"| {nrun} | {w:.3f} | {rate:.0f} | {nd} |")
+    for nrun, w, rate, nd, inner in batch:
+        lines.append(f"| {nrun} | {w:.3f} ({inner:.3f}) | {rate:.0f} ({nrun / inner:.0f}) | {nd} |")
     lin = (batch[-1][1] / batch[-1][0]) / (batch[0][1] / batch[0][0])
     lines.append(f"\nCost per run at {batch[-1][0]} runs over cost per run at {batch[0][0]}: {lin:.2f} "
                  "(1.00 is linear).\n")
     lines.append(f"(e) `flexjoint paper` as a process: cold (empty numba cache) {cold:.1f} s, warm {warm:.1f} s.\n")
     lines.append("## One RK4 step against its arithmetic floor\n")
     # per right-hand side, by hand (docs/performance-notes.md): 22 flops and 2 sin/cos pairs in the reference,
-    # 358 flops, 2 sin/cos pairs, 4 single cos and 3 sqrt in the plant and the law.  An RK4 step evaluates
-    # the right-hand side 4 times and the reference 3 times (stages 2 and 3 share their time).
-    F_REF, P_REF, F_REST, P_REST, C_REST, SQ = 22, 2, 358, 2, 4, 3
+    # 357 flops, 1 sin/cos pair, 2 single cos and 3 sqrt in the plant and the law (one trig block: the plant
+    # reads the law's).  An RK4 step evaluates the right-hand side 4 times and the reference 3 times (stages 2
+    # and 3 share their time).
+    F_REF, P_REF, F_REST, P_REST, C_REST, SQ = 22, 2, 357, 1, 2, 3
     sqrt_ns = 2.0
 
     def floor(flop):

@@ -85,3 +85,25 @@ def test_lanes_with_shared_inputs_and_a_padded_group_equal_runs_one_by_one(ref, 
         for key, v in m.items():
             if isinstance(v, float):
                 assert out.table.loc[i, key] == v, (i, key)
+
+
+def test_the_lane_loop_is_vectorised(plant, ref):
+    """LLVM turns lanes_rhs's loop over the lanes (the whole closed loop) into vector code.  A change that
+    stops it (a rolled inner loop, a run-time offset, a masked store) leaves the batch 4 times slower with
+    the same results, so it is checked here, on the optimised IR of a fresh compilation."""
+    numba = pytest.importorskip("numba")
+    from numba import types
+    from flexjoint._layout import law_code
+    from flexjoint.simulation import lanes
+    if not hasattr(lanes.lanes_rhs, "py_func"):
+        pytest.skip("NUMBA_DISABLE_JIT=1")
+    pp = plant.kernel()
+    code = law_code(RAOFTC().kernel(plant), pp)
+    kind, n, n_par, n_mc = (int(v) for v in pp[:4])
+    sig = (types.float64, types.float64[::1], types.int64, types.float64[::1], types.float64[:, ::1],
+           *(types.literal(v) for v in (lanes.LANES, code, kind, n, n_par, n_mc)))
+    fresh = numba.njit(_nrt=False, error_model="numpy")(lanes.lanes_rhs.py_func)
+    fresh.compile(sig)
+    ir = fresh.inspect_llvm(sig)
+    body = ir[ir.index("define"):]
+    assert " x double>" in body[:body.index("\n}\n")], "the lane loop of lanes_rhs is no longer vectorised"

@@ -119,7 +119,11 @@ def call_literal(fn, args, literal):
     code = fn.py_func.__code__
     missing = code.co_argcount - len(args)
     if missing > 0:                                  # trailing defaults (the stride S = 1): compile needs every type
-        args = (*args, *fn.py_func.__defaults__[-missing:])
+        defaults = fn.py_func.__defaults__[-missing:]
+        # an int default is compiled in, as the engine's kernels pass it (S = 1 is a literal there): one
+        # compilation serves both (the rigid-body kernels that Python calls, e.g. for rest_state)
+        literal = (*literal, *(len(args) + i for i, d in enumerate(defaults) if type(d) is int))
+        args = (*args, *defaults)
     lits = tuple(int(args[i]) for i in literal)
     key = (fn, literal, lits, *map(_type_key, args))
     entry = _SPECIALISED.get(key)

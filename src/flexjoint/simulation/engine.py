@@ -115,7 +115,7 @@ def rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
     n = wl.n
     nx = x.shape[0]
     k = 0
-    r = 0
+    r = int(0)                        # int(0): a literal 0 would have numba compile _record twice (0 and int64)
     until_record = 0                  # steps to the next recorded one (a countdown: no integer division per step)
     nseg = steps.shape[0]
     for seg in range(nseg):

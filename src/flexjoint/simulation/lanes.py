@@ -7,9 +7,8 @@ every stage evaluates the same compiled right-hand side (engine.closed_loop_kern
 the one implementation of the law and the plant) for lanes l = 0 .. W - 1 in one
 loop.  All lanes read the same rows at constant offsets and run the same control
 flow (the law's switches are compiled in as a literal code, _layout.law_code), so
-that LLVM's loop vectoriser can turn the loop into SIMD code.  Status: it does so
-for the plant and for the law each alone, but not yet for the whole closed loop,
-so the lanes still run one after another (docs/performance-notes.md, "SIMD lanes").
+that LLVM's loop vectoriser turns the loop into SIMD code (AVX2: 4 lanes per
+instruction; what that took is in docs/performance-notes.md, "SIMD lanes").
 The arithmetic of each lane is that of the single-run engine, operation for
 operation (no reassociation), so a lane's results equal the single run's.
 
