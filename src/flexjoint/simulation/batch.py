@@ -218,10 +218,11 @@ def run_batch(runs, *, T: float = 3.0, dt: float = 5e-4, metrics: MetricSettings
         groups += [(int(code), MEM[g:g + 1], NREAL[g:g + 1]) for g in range(len(NREAL))]
     if chunk is None:
         chunk = max(1, N // 50) if progress else N
-    chunk_groups = max(1, -(-chunk // W))
     old_threads = numba.get_num_threads()
     if threads:
         numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
+    nth = numba.get_num_threads()
+    chunk_groups = nth * max(1, -(-chunk // (W * nth)))    # groups per call: a multiple of the threads
     t0 = time.perf_counter()
     done = 0
     try:
@@ -234,8 +235,7 @@ def run_batch(runs, *, T: float = 3.0, dt: float = 5e-4, metrics: MetricSettings
             MEM = np.ascontiguousarray(np.vstack([m for _, m, _ in groups[a:b]]))
             NREAL = np.concatenate([r for _, _, r in groups[a:b]])
             call_with_dims(batch_kernel, PP3, LP, RP, bounds, steps, LEVELS, DP, X0, shared, MEM, NREAL,
-                           float(blowup), AMP, ms, dec, DEC, VALS, CODES, STATUS, TFAIL, IFAIL,
-                           numba.get_num_threads(), W, code,
+                           float(blowup), AMP, ms, dec, DEC, VALS, CODES, STATUS, TFAIL, IFAIL, nth, W, code,
                            *dims(PP3[0, 0]), extra=2)
             done += int(NREAL.sum())
             a = b
