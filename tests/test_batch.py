@@ -93,6 +93,7 @@ def test_the_lane_loop_is_vectorised(plant, ref):
     the same results, so it is checked here, on the optimised IR of a fresh compilation."""
     numba = pytest.importorskip("numba")
     from numba import types
+
     from flexjoint._layout import law_code
     from flexjoint.simulation import lanes
     if not hasattr(lanes.lanes_rhs, "py_func"):

@@ -23,10 +23,10 @@ import numpy as np
 from numba import prange
 
 from .._jit import call_with_dims, njit
+from .._layout import law_code
 from ..metrics import kernels as mk
 from ..metrics.table1 import MetricSettings, metric_names
 from .disturbance import Disturbance
-from .._layout import law_code
 from .engine import STATUS_OK, dims, initial_controller_state, n_records, time_grid
 from .lanes import LANES, lane_rows, lanes_run
 from .result import state_names

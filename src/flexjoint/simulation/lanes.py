@@ -78,7 +78,7 @@ def lanes_rhs(t, buf, seg, tmp, levels0, W_, code_, kind_, n_, n_par_, n_mc_):
     numba's clamping of the slices' starts (with it the loop stayed scalar).
     """
     W = W_
-    nx, X, XT, ACC, DX, PP, LP_, SG, WK, rows = lane_rows(buf, n_, n_par_, n_mc_)
+    _nx, _X, XT, _ACC, DX, PP, LP_, SG, WK, rows = lane_rows(buf, n_, n_par_, n_mc_)
     if buf.shape[0] < rows * W:
         return                                       # never (lanes_run's buffer); it tells LLVM the slices' offsets
     xs = buf[XT * W:]
@@ -98,7 +98,7 @@ def _rk4_combine(buf, st, a, W_, n_, n_par_, n_mc_):
     state XT = x + a DX.  The sum is (((k1 + 2 k2) + 2 k3) + k4), as engine.rk4_core's, operation for operation
     (k4 is added by :func:`_rk4_update`)."""
     W = W_
-    nx, X, XT, ACC, DX, PP, LP_, SG, WK, rows = lane_rows(buf, n_, n_par_, n_mc_)
+    nx, X, XT, ACC, DX, _PP, _LP, _SG, _WK, rows = lane_rows(buf, n_, n_par_, n_mc_)
     if buf.shape[0] < rows * W:
         return
     x = buf[X * W:]
@@ -121,7 +121,7 @@ def _rk4_update(buf, h6, blowup, W_, n_, n_par_, n_mc_):
     """x += h/6 (RK4 sum + k4, k4 in DX) and XT = x, for every lane; returns how many entries left the bounds
     (all lanes together)."""
     W = W_
-    nx, X, XT, ACC, DX, PP, LP_, SG, WK, rows = lane_rows(buf, n_, n_par_, n_mc_)
+    nx, X, XT, ACC, DX, _PP, _LP, _SG, _WK, rows = lane_rows(buf, n_, n_par_, n_mc_)
     if buf.shape[0] < rows * W:
         return 0
     x = buf[X * W:]
@@ -150,7 +150,7 @@ def lanes_run(buf, tmp, levels0, mem, PPs, LP, RP, LEVELS, DP, X0, shared, bound
     """
     W = W_
     n = n_
-    nx, X, XT, ACC, DX, PP, LP_, SG, WK, _rows = lane_rows(buf, n_, n_par_, n_mc_)
+    nx, X, XT, _ACC, _DX, PP, LP_, _SG, WK, _rows = lane_rows(buf, n_, n_par_, n_mc_)
     wl = work_layout(n_, n_par_, n_mc_)          # rows (the lanes' offsets are l + row W)
     wks = buf[WK * W:]
     npp = PPs.shape[2]
