@@ -17,6 +17,7 @@ reference at wl.ref (q_d, q_d', q_d''); u is written to wl.u.
 """
 from __future__ import annotations
 
+from numba.extending import register_jitable
 
 from .._jit import call_kernel, njit, py
 from .._layout import law_layout_dims, work_layout
@@ -45,7 +46,9 @@ SIGNALS = ("s", "eta", "h0", "u_s", "u_f", "v1", "v2", "e", "Z", "Phi")
 N_SIGNALS = len(SIGNALS)
 
 
+@register_jitable
 def state_size(n: int, n_par: int) -> int:
+    """Entries of the controller state (y1, y2, P_hat, d_hat); plain Python from Python, inlined in compiled code."""
     return 2 * n + n_par + 3
 
 

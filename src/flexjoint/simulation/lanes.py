@@ -23,7 +23,7 @@ import math
 
 from .._jit import njit
 from .._layout import law_layout_dims, plant_layout_dims, work_layout
-from ..controllers.laws import N_SIGNALS
+from ..controllers.laws import N_SIGNALS, state_size
 from .disturbance import disturbance_eval
 from .engine import STATUS_DIVERGED, STATUS_OK, closed_loop_kernel
 from .reference import reference_eval
@@ -39,7 +39,7 @@ def lane_rows(buf, n, n_par, n_mc):
 
     ``buf``: any array of 16 entries or more (the layouts read its head).
     """
-    nx = 4 * n + 2 * n + n_par + 3               # plant state + controller state (laws.state_size)
+    nx = 4 * n + state_size(n, n_par)            # plant state + controller state
     npp = plant_layout_dims(buf, n, n_par, n_mc).size
     nlp = law_layout_dims(buf, n, n_par, n_mc).size
     X = 0

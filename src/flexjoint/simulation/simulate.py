@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..controllers.laws import SIGNALS
+from ..controllers.laws import SIGNALS, state_size
 from .disturbance import Disturbance
 from .._jit import call_with_dims
 from .engine import (STATUS_OK, allocate_outputs, dims, initial_controller_state, n_records, rk4_core, time_grid,
@@ -77,7 +77,7 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     rp = reference.kernel()
     n_par = int(lp[4])
     xp0 = plant.rest_state(np.zeros(n)) if x0 is None else np.asarray(x0, float)
-    nxc = 2 * n + n_par + 3
+    nxc = state_size(n, n_par)
     if xp0.shape == (4 * n + nxc,):
         x0_full = xp0.copy()       # plant and controller state given together: no reset (Floquet analysis)
     elif xp0.shape != (4 * n,) or not np.all(np.isfinite(xp0)):
