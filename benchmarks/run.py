@@ -69,7 +69,7 @@ def rhs_cost_ns(sc):
     from flexjoint.simulation.engine import closed_loop_kernel, initial_controller_state
     plant, ref = sc.plant(), sc.reference()
     pp, lp, rp = plant.kernel(), RAOFTC().kernel(plant), ref.kernel()
-    wl = work_layout(2, 5, 1)
+    wl = work_layout(0, 2, 5, 1)
     w = np.zeros(wl.size)
     xp = plant.rest_state(np.zeros(2))
     x = np.concatenate([xp, initial_controller_state(pp, lp, rp, xp)])

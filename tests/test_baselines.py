@@ -29,7 +29,7 @@ def compiled():
     lp = RAOFTC().kernel(plant)
     rp = sc.reference().kernel()
     _, levels, dp = sc.disturbance().kernel(3.0)
-    wl = work_layout(plant.n, int(lp[4]), int(lp[5]))
+    wl = work_layout(plant.rigid.kind, plant.n, int(lp[4]), int(lp[5]))
     w = np.zeros(wl.size)
     sig = np.zeros(N_SIGNALS * plant.n)
 

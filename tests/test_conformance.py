@@ -193,7 +193,7 @@ def check_closed_loop_is_the_plant(name):
     quiet = Disturbance(n=N)
     levels = np.array([quiet.level(0.5 * T_RUN)])
     dp = np.ascontiguousarray(np.concatenate(quiet.sine_arrays()), dtype=float)
-    wl = py(work_layout)(N, N_PAR, N_MC)
+    wl = py(work_layout)(PLANT.rigid.kind, N, N_PAR, N_MC)
     ctrl = Controller(spec, PLANT, REF)
     rng = np.random.default_rng(5)
     for k in np.linspace(0, len(r.t) - 1, 7).astype(int):
@@ -339,7 +339,7 @@ def _probe(name, rng):
 
 def _kernel_eval(lp, xc, q, th, qd, thd, t):
     """The law's kernel straight from the work space, velocities as given (Controller would NaN them itself)."""
-    wl = py(work_layout)(N, N_PAR, N_MC)
+    wl = py(work_layout)(PLANT.rigid.kind, N, N_PAR, N_MC)
     w = np.zeros(wl.size)
     w[wl.meas:wl.meas + 4 * N] = np.concatenate([q, th, qd, thd])
     w[wl.ref:wl.ref + 3 * N] = np.concatenate(REF(t))
@@ -649,7 +649,7 @@ def toy_packed_size(n, n_par, n_mc):
 def toy_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind_, n_, n_par_, n_mc_):
     """u -> w[wl.u:], signals (u_p, u_d) -> sig[so:]; entry k of every array at l + k S (the lanes)."""
     S = S_
-    wl = work_layout(n_, n_par_, n_mc_, S, l)
+    wl = work_layout(kind_, n_, n_par_, n_mc_, S, l)
     n = wl.n
     kp = l + 6 * S
     kd = kp + n * S

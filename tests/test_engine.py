@@ -145,7 +145,7 @@ def test_engine_run_of_output_feedback_law_is_finite(plant, ref):
 
 def _law_kernel_call(lk, n, n_par, xc, q, th, qd, thd, qdes):
     """Call the compiled law directly, bypassing Controller (which would NaN the velocities itself)."""
-    wl = work_layout(n, n_par, 1)
+    wl = work_layout(0, n, n_par, 1)
     w = np.zeros(wl.size)
     w[wl.meas:wl.meas + 4 * n] = np.concatenate([q, th, qd, thd])
     w[wl.ref:wl.ref + 3 * n] = np.concatenate(qdes)

@@ -36,7 +36,7 @@ def test_python_and_engine_share_one_law_specialisation():
     sc = PaperScenario()
     plant, ref = sc.plant(), sc.reference()
     pp, lp, rp = plant.kernel(), RAOFTC().kernel(plant), ref.kernel()
-    wl = work_layout(2, 5, 1)
+    wl = work_layout(0, 2, 5, 1)
     xp = plant.rest_state(np.zeros(2))
     x = np.concatenate([xp, initial_controller_state(pp, lp, rp, xp)])
     x[0] += 0.01

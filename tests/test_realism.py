@@ -48,7 +48,7 @@ def test_one_sample_delay_changes_the_loop():
 
 def _measure(sens, x, noise_row, full_state=1, Ts=1e-3, prev=None):
     n = 2
-    wl = work_layout(n, 5, 1)
+    wl = work_layout(0, n, 5, 1)
     w = np.zeros(wl.size)
     prev = np.zeros(4 * n) if prev is None else prev
     measure(full_state, n, np.asarray(x, float), sens.pack(n), np.asarray(noise_row, float), Ts, prev, w, wl)

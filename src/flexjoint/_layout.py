@@ -19,6 +19,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 from ._jit import njit, py
+from ._kinds import trig_size
 from .controllers.registry import law_of
 
 
@@ -120,14 +121,14 @@ class WorkLayout(NamedTuple):
     w1: int
     w2: int
     f: int        # 3
-    tp: int       # trig block of the plant (true q), 4n
-    tl: int       # trig block of the law (measured q), 4n
+    tp: int       # trig block of the plant (true q), trig_size(kind, n) (flexjoint/_kinds.py), scratch included
+    tl: int       # trig block of the law (measured q), as tp
     size: int
 
 
 @njit(nrt=False)
-def work_layout(n, n_par, n_mc, S=1, l=0):
-    """Offsets of the work space of a robot with n joints, n_par parameters and n_mc model constants.
+def work_layout(kind, n, n_par, n_mc, S=1, l=0):
+    """Offsets of the work space of a robot of ``kind`` with n joints, n_par parameters and n_mc model constants.
 
     Offsets l + row S (lanes, see the module's docstring); ``size`` counts rows.
     """
@@ -158,9 +159,10 @@ def work_layout(n, n_par, n_mc, S=1, l=0):
     w2 = w1 + n
     f = w2 + n
     tp = f + 3
-    tl = tp + 4 * n
+    nt = trig_size(kind, n)
+    tl = tp + nt
     return WorkLayout(n, n_par, n_mc, l + u * S, l + tau_d * S, l + meas * S, l + ref * S, l + M * S, l + L * S,
                       l + pa * S, l + pb * S, l + pc * S, l + pd * S, l + Mh * S, l + Mx * S, l + MJ * S, l + Y * S,
                       l + de * S, l + qdh * S, l + qr_d * S, l + qr_dd * S, l + alpha * S, l + Cqr * S, l + Gh * S,
                       l + CqG * S, l + deta * S, l + w1 * S, l + w2 * S, l + f * S, l + tp * S, l + tl * S,
-                      tl + 4 * n)
+                      tl + nt)

@@ -14,26 +14,37 @@ Compiled building blocks:
 
 - :func:`inverse_dynamics_jet`: tau = M(q) q'' + C(q, q') q' + G(q) and its first and
   second time derivatives along a trajectory whose q, q', q'', q''', q'''' are given.
-  Closed form for the two-link arm (the only robot kind), by the chain rule on the
-  section-6 M, C, G (docs/controllers.md, 'Derivatives of the inverse dynamics').  Why
-  closed form and not complex-step or finite differences: complex-step needs complex
-  work arrays that the float64 kernels do not have, and finite differences of a second
-  derivative lose about half the digits (1e-5 relative at best); the closed form is
-  exact to rounding and costs about as much as one M, C, G evaluation.  Tested
-  against a truncated-Taylor-series (jet) oracle in tests/test_baselines_laws.py.
+  Closed form for the two-link arm, by the chain rule on the section-6 M, C, G
+  (docs/controllers.md, 'Derivatives of the inverse dynamics').  Why closed form and not
+  complex-step or finite differences: complex-step needs complex work arrays that the
+  float64 kernels do not have, and plain finite differences of a second derivative lose
+  about half the digits; the closed form is exact to rounding and costs about as much as
+  one M, C, G evaluation.  Tested against a truncated-Taylor-series (jet) oracle in
+  tests/test_baselines_laws.py.
+  For n-DOF trees (URDF) there is no closed form, and the jet is taken by differences
+  done as well as they can be: the inverse dynamics is evaluated along the quartic
+  Taylor path q(t + s) = q + s q' + s^2/2 q'' + s^3/6 q''' + s^4/24 q'''' (its tau' and
+  tau'' at s = 0 are exactly those of the true path, which need q up to q'''' only) at
+  s = -2h..2h and differenced by the five-point stencils (error O(h^4)), with
+  h = JET_STEP / r, r = max(1, |q^(k)|^(1/k)) the path's rate, and JET_STEP = 2e-3
+  (about eps^(1/6), which balances the O(h^4) truncation against the eps / h^2 rounding
+  of the second difference).  Checked against the closed form on the section-6 arm's
+  URDF (tests/test_robots.py).
 - :func:`reference_filter`: q_d''' and q_d'''' estimated from q_d'' by two cascaded
   first-order differentiators of rate a (the engines hand a law q_d, q_d', q_d'' only):
   v3 = a (q_d'' - z3), z3' = v3;  v4 = a (v3 - z4), z4' = v4.
 """
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
 from .._jit import njit
+from .._kinds import rigid_size
 from .._trig import sin_cos
-from ..models.rigid import TWO_LINK
+from ..models.rigid import TWO_LINK, rigid_id, rigid_M, rigid_trig
 from .adaptive import _choice, _vec
 
 HEADER = 10
@@ -230,17 +241,76 @@ def _two_link_jet(lp, Po, mco, x, qo, d1o, d2o, d3o, d4o, out, t0o, t1o, t2o, Mo
     out[Mo + 3 * S] = m22
 
 
+#: step of the jet's finite differences in units of the trajectory's time scale (eps^(1/6), module docstring)
+JET_STEP = 2.0e-3
+
+
+@njit(nrt=False)
+def _ndof_jet(kind, n, lp, Po, mco, x, qo, d1o, d2o, d3o, d4o, out, t0o, t1o, t2o, Mo, tb, S):
+    """n-DOF trees: tau, tau', tau'' along the trajectory by five-point central differences in time of the
+    inverse dynamics along its quartic Taylor path (module docstring); M(q) -> out[Mo:].
+
+    tb: a trig block of the robot in x (trig_size entries, flexjoint/_kinds.py) that is free to overwrite
+    (the callers pass the plant's, which the plant writes before it reads it); its last 4 n entries hold
+    the current point's q, q', q'' and tau."""
+    pt = tb + rigid_size(kind, n) * S
+    sc = 1.0                                    # the trajectory's rate: max |q^(k)|^(1/k)
+    for i in range(n):
+        sc = max(sc, abs(x[d1o + i * S]), math.sqrt(abs(x[d2o + i * S])), abs(x[d3o + i * S]) ** (1.0 / 3.0),
+                 math.sqrt(math.sqrt(abs(x[d4o + i * S]))))
+    h = JET_STEP / sc
+    for i in range(n):
+        out[t1o + i * S] = 0.0
+        out[t2o + i * S] = 0.0
+    for k in range(-2, 3):
+        s = k * h
+        for i in range(n):
+            a0 = x[qo + i * S]
+            a1 = x[d1o + i * S]
+            a2 = x[d2o + i * S]
+            a3 = x[d3o + i * S]
+            a4 = x[d4o + i * S]
+            x[pt + i * S] = a0 + s * (a1 + s * (0.5 * a2 + s * (a3 / 6.0 + s * a4 / 24.0)))   # q(t + s)
+            x[pt + (n + i) * S] = a1 + s * (a2 + s * (0.5 * a3 + s * a4 / 6.0))              # q'(t + s)
+            x[pt + (2 * n + i) * S] = a2 + s * (a3 + s * 0.5 * a4)                           # q''(t + s)
+        rigid_trig(kind, n, lp, mco, x, pt, x, tb, S)
+        rigid_id(kind, n, lp, Po, lp, mco, x, tb, x, pt + n * S, x, pt + 2 * n * S, x, pt + 3 * n * S, S)
+        if k == -2:
+            c1, c2 = 1.0, -1.0
+        elif k == -1:
+            c1, c2 = -8.0, 16.0
+        elif k == 0:
+            c1, c2 = 0.0, -30.0
+        elif k == 1:
+            c1, c2 = 8.0, 16.0
+        else:
+            c1, c2 = -1.0, -1.0
+        c1 = c1 / (12.0 * h)                    # tau'  = (t(-2) - 8 t(-1) + 8 t(1) - t(2)) / (12 h)
+        c2 = c2 / (12.0 * h * h)                # tau'' = (-t(-2) + 16 t(-1) - 30 t(0) + 16 t(1) - t(2)) / (12 h^2)
+        for i in range(n):
+            tk = x[pt + (3 * n + i) * S]
+            out[t1o + i * S] += c1 * tk
+            out[t2o + i * S] += c2 * tk
+            if k == 0:
+                out[t0o + i * S] = tk
+        if k == 0:
+            rigid_M(kind, n, lp, Po, lp, mco, x, tb, out, Mo, S)
+
+
 @njit(nrt=False, ir_inline=True)
-def inverse_dynamics_jet(kind, lp, Po, mco, x, qo, d1o, d2o, d3o, d4o, out, t0o, t1o, t2o, Mo, S):
+def inverse_dynamics_jet(kind, n, lp, Po, mco, x, qo, d1o, d2o, d3o, d4o, out, t0o, t1o, t2o, Mo, tb, S):
     """tau = M(q) q'' + C(q, q') q' + G(q) (the rigid inverse dynamics, Spong's reduced model's link
     equation) and tau', tau'' along the trajectory given by q, ..., q'''' (all in x); M(q) -> out[Mo:].
 
     tau'  = M q''' + M' q'' + (C q')' + G'
     tau'' = M q'''' + 2 M' q''' + M'' q'' + (C q')'' + G''
-    The robot's parameters P at lp[Po:], its constants (g) at lp[mco:]: the nominal model.
+    The robot's parameters P at lp[Po:], its constants at lp[mco:]: the nominal model.  Two-link: the
+    closed form; n-DOF trees: :func:`_ndof_jet` (tb: a trig block free to overwrite, the plant's).
     """
     if kind == TWO_LINK:
         _two_link_jet(lp, Po, mco, x, qo, d1o, d2o, d3o, d4o, out, t0o, t1o, t2o, Mo, S)
+    else:
+        _ndof_jet(kind, n, lp, Po, mco, x, qo, d1o, d2o, d3o, d4o, out, t0o, t1o, t2o, Mo, tb, S)
 
 
 @njit(nrt=False)

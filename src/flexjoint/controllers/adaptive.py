@@ -367,20 +367,20 @@ def sliding(n, lp, ll, w, wl, sig, S_s, S_e, dh, xc, S):
 @njit(nrt=False, ir_inline=True)
 def certainty_terms(kind, n, lp, ll, xc, Ph, w, wl, S):
     """M_hat, M_hat + J, C_hat q_r' and G_hat at the measured q (the estimate P_hat at xc[Ph:])."""
-    rigid_trig(kind, w, wl.meas, w, wl.tl, S)                                   # cos, sin of measured q
-    rigid_M(kind, xc, Ph, w, wl.tl, w, wl.Mh, S)                                # M_hat
+    rigid_trig(kind, n, lp, ll.mc, w, wl.meas, w, wl.tl, S)                                   # cos, sin of measured q
+    rigid_M(kind, n, xc, Ph, lp, ll.mc, w, wl.tl, w, wl.Mh, S)                                # M_hat
     for i in range(n):
         for j in range(n):
             w[wl.MJ + (i * n + j) * S] = w[wl.Mh + (i * n + j) * S]
         w[wl.MJ + (i * n + i) * S] += lp[ll.J + i * S]                          # M_hat + J
-    rigid_Cv(kind, xc, Ph, w, wl.tl, w, wl.qdh, w, wl.qr_d, w, wl.Cqr, S)       # C_hat q_r'
-    rigid_G(kind, xc, Ph, lp, ll.mc, w, wl.tl, w, wl.Gh, S)                     # G_hat
+    rigid_Cv(kind, n, xc, Ph, lp, ll.mc, w, wl.tl, w, wl.qdh, w, wl.qr_d, w, wl.Cqr, S)       # C_hat q_r'
+    rigid_G(kind, n, xc, Ph, lp, ll.mc, w, wl.tl, w, wl.Gh, S)                     # G_hat
 
 
 @njit(nrt=False, ir_inline=True)
 def elastic_error(kind, n, lp, ll, xc, Ph, w, wl, sig, S_us, S_h0, S_eta, S_Z, S):
     """h0 of eq. (13) (mu = 0) from u_s and C_hat q' + G_hat, and eta = h0 - Z, eq. (14)."""
-    rigid_Cv(kind, xc, Ph, w, wl.tl, w, wl.qdh, w, wl.qdh, w, wl.CqG, S)        # C_hat q'
+    rigid_Cv(kind, n, xc, Ph, lp, ll.mc, w, wl.tl, w, wl.qdh, w, wl.qdh, w, wl.CqG, S)        # C_hat q'
     for i in range(n):
         w[wl.CqG + i * S] += w[wl.Gh + i * S]
     h0_kernel(n, w, wl.Mh, wl.MJ, lp, ll.J, sig, S_us, w, wl.CqG, sig, S_h0,
@@ -414,7 +414,7 @@ def regressor(kind, n, lp, ll, w, wl, sig, S_s, lam_c, S):
             w[wl.alpha + i * S] = w[wl.qr_dd + i * S] + lam_c * sig[S_s + i * S]     # Y(q, q', q_r', q_r'' + lc s), (31)
         else:
             w[wl.alpha + i * S] = w[wl.qr_dd + i * S]                                # Y(q, q', q_r', q_r''), Slotine-Li
-    rigid_Y(kind, lp, ll.mc, w, wl.tl, w, wl.qdh, w, wl.qr_d, w, wl.alpha, w, wl.Y, S)
+    rigid_Y(kind, n, lp, ll.mc, w, wl.tl, w, wl.qdh, w, wl.qr_d, w, wl.alpha, w, wl.Y, S)
 
 
 def freeze(spec):

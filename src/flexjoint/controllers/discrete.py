@@ -81,7 +81,7 @@ def sample_kernel(method, lp, xc, dxc, sig, w, Ts, advance, scratch, rates, law_
     law_call(law_, lp, xc, z, dxc, z, sig, z, w, z, 1, 0, kind_, n_, n_par_, n_mc_)
     if not advance:
         return
-    wl = work_layout(n_, n_par_, n_mc_)
+    wl = work_layout(kind_, n_, n_par_, n_mc_)
     n = wl.n
     nc = law_state_size(law_, n_, n_par_)
     nsig = law_n_signals(law_) * n
@@ -131,7 +131,7 @@ def controller_step(method, lp, rp, ref_given, xc, dxc, sig, w, scratch, rates, 
     meta = (time of the last sample, reset?, full-state?, may the next t equal it?).  Every input is
     checked first: on a bad one the status says which, and nothing is changed.
     """
-    wl = work_layout(n_, n_par_, n_mc_)
+    wl = work_layout(kind_, n_, n_par_, n_mc_)
     n = wl.n
     full = meta[2] != 0.0
     if not (abs(t) < math.inf):

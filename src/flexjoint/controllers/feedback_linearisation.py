@@ -86,7 +86,7 @@ def feedback_linearisation_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code
     S = S_
     n = n_
     kind = kind_
-    wl = work_layout(n_, n_par_, n_mc_, S, l)
+    wl = work_layout(kind_, n_, n_par_, n_mc_, S, l)
     bo = bl.baseline_layout(n_, n_par_, n_mc_, S, l)
     neglect = bl.option(lp, l, S, code_, 0)
     PO = bo.G
@@ -101,20 +101,20 @@ def feedback_linearisation_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code
     sb = l + so * S
     S_e, S_qdd, S_qddd, S_v = sb, sb + n * S, sb + 2 * n * S, sb + 3 * n * S
 
-    rigid_trig(kind, w, mq, w, wl.tl, S)        # the measured q's trig block: the engine's plant reads it (plant_kernel)
+    rigid_trig(kind, n, lp, bo.mc, w, mq, w, wl.tl, S)        # the measured q's trig block: the engine's plant reads it (plant_kernel)
     bl.reference_filter(n, lp, RF, xc, l + xco * S, dxc, l + dxo * S, w, rqdd, wl.qr_d, wl.qr_dd,
                         neglect, S)                                                  # q_d''', q_d''''
     for i in range(n):
         w[wl.alpha + i * S] = 0.0
     # (F1): tau at q'' = 0 is C q' + G; q'' = M^-1 (K (theta - q) - C q' - G)
-    bl.inverse_dynamics_jet(kind, lp, bo.P, bo.mc, w, mq, mqd, wl.alpha, wl.alpha, wl.alpha,
-                            w, wl.Cqr, wl.Gh, wl.CqG, wl.Mh, S)
+    bl.inverse_dynamics_jet(kind, n, lp, bo.P, bo.mc, w, mq, mqd, wl.alpha, wl.alpha, wl.alpha,
+                            w, wl.Cqr, wl.Gh, wl.CqG, wl.Mh, wl.tp, S)
     for i in range(n):
         w[wl.w1 + i * S] = lp[bo.K + i * S] * (w[mth + i * S] - w[mq + i * S]) - w[wl.Cqr + i * S]
     solve_spd(n, w, wl.Mh, w, wl.w1, w, wl.qdh, w, wl.L, S)                          # (F1): q'' -> qdh
     # (F2): tau' at q''' = 0 is M' q'' + (C q')' + G'; q''' = M^-1 (K (theta' - q') - that)
-    bl.inverse_dynamics_jet(kind, lp, bo.P, bo.mc, w, mq, mqd, wl.qdh, wl.alpha, wl.alpha,
-                            w, wl.Cqr, wl.Gh, wl.CqG, wl.Mh, S)
+    bl.inverse_dynamics_jet(kind, n, lp, bo.P, bo.mc, w, mq, mqd, wl.qdh, wl.alpha, wl.alpha,
+                            w, wl.Cqr, wl.Gh, wl.CqG, wl.Mh, wl.tp, S)
     for i in range(n):
         w[wl.w1 + i * S] = lp[bo.K + i * S] * (w[mthd + i * S] - w[mqd + i * S]) - w[wl.Gh + i * S]
     solve_spd(n, w, wl.Mh, w, wl.w1, w, wl.de, w, wl.L, S)                           # (F2): q''' -> de
@@ -136,8 +136,8 @@ def feedback_linearisation_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code
         sig[S_qddd + i * S] = w[wl.de + i * S]
         sig[S_v + i * S] = v
     # (F3): tau'' with q'''' = v
-    bl.inverse_dynamics_jet(kind, lp, bo.P, bo.mc, w, mq, mqd, wl.qdh, wl.de, wl.deta,
-                            w, wl.Cqr, wl.Gh, wl.CqG, wl.Mh, S)
+    bl.inverse_dynamics_jet(kind, n, lp, bo.P, bo.mc, w, mq, mqd, wl.qdh, wl.de, wl.deta,
+                            w, wl.Cqr, wl.Gh, wl.CqG, wl.Mh, wl.tp, S)
     for i in range(n):
         Ki = lp[bo.K + i * S]
         thdd = w[wl.qdh + i * S] + w[wl.CqG + i * S] / Ki                               # (F4): theta''

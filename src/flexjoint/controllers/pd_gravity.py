@@ -103,7 +103,7 @@ def pd_gravity_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind_, n_
     S = S_
     n = n_
     kind = kind_
-    wl = work_layout(n_, n_par_, n_mc_, S, l)
+    wl = work_layout(kind_, n_, n_par_, n_mc_, S, l)
     bo = bl.baseline_layout(n_, n_par_, n_mc_, S, l)
     comp = bl.option(lp, l, S, code_, 0)
     mode = bl.option(lp, l, S, code_, 1)
@@ -121,7 +121,7 @@ def pd_gravity_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind_, n_
     sb = l + so * S
     S_e, S_thd, S_qb, S_pd, S_ff = sb, sb + n * S, sb + 2 * n * S, sb + 3 * n * S, sb + 4 * n * S
 
-    rigid_trig(kind, w, mq, w, wl.tl, S)        # the measured q's trig block: the engine's plant reads it (plant_kernel)
+    rigid_trig(kind, n, lp, bo.mc, w, mq, w, wl.tl, S)        # the measured q's trig block: the engine's plant reads it (plant_kernel)
     bl.reference_filter(n, lp, RF, xc, l + xco * S, dxc, l + dxo * S, w, rqdd, wl.qr_d, wl.qr_dd,
                         neglect, S)                                                  # (P3)
     for i in range(n):
@@ -129,8 +129,8 @@ def pd_gravity_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind_, n_
         w[wl.alpha + i * S] = 0.0
     if mode == 0:
         # G(q_d): the inverse dynamics at rest
-        bl.inverse_dynamics_jet(kind, lp, bo.P, bo.mc, w, rq, wl.alpha, wl.alpha, wl.alpha, wl.alpha,
-                                w, wl.Gh, wl.de, wl.deta, wl.Mx, S)
+        bl.inverse_dynamics_jet(kind, n, lp, bo.P, bo.mc, w, rq, wl.alpha, wl.alpha, wl.alpha, wl.alpha,
+                                w, wl.Gh, wl.de, wl.deta, wl.Mx, wl.tp, S)
         for i in range(n):
             thd = w[rq + i * S] + w[wl.Gh + i * S] / lp[bo.K + i * S]                  # Tomei (1991), (T1)
             sig[S_thd + i * S] = thd
@@ -141,19 +141,19 @@ def pd_gravity_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind_, n_
             for i in range(n):
                 w[wl.w1 + i * S] = w[mth + i * S] - w[wl.Gh + i * S] / lp[bo.K + i * S]   # De Luca et al., (D1)
             for k in range(iters):
-                bl.inverse_dynamics_jet(kind, lp, bo.P, bo.mc, w, wl.w1, wl.alpha, wl.alpha, wl.alpha,
-                                        wl.alpha, w, wl.w2, wl.de, wl.deta, wl.Mx, S)
+                bl.inverse_dynamics_jet(kind, n, lp, bo.P, bo.mc, w, wl.w1, wl.alpha, wl.alpha, wl.alpha,
+                                        wl.alpha, w, wl.w2, wl.de, wl.deta, wl.Mx, wl.tp, S)
                 for i in range(n):
                     w[wl.w1 + i * S] = w[mth + i * S] - w[wl.w2 + i * S] / lp[bo.K + i * S]  # (D2)
-            bl.inverse_dynamics_jet(kind, lp, bo.P, bo.mc, w, wl.w1, wl.alpha, wl.alpha, wl.alpha,
-                                    wl.alpha, w, wl.Cqr, wl.de, wl.deta, wl.Mx, S)       # G(q_bar), (D1)
+            bl.inverse_dynamics_jet(kind, n, lp, bo.P, bo.mc, w, wl.w1, wl.alpha, wl.alpha, wl.alpha,
+                                    wl.alpha, w, wl.Cqr, wl.de, wl.deta, wl.Mx, wl.tp, S)       # G(q_bar), (D1)
             for i in range(n):
                 sig[S_qb + i * S] = w[wl.w1 + i * S]
         for i in range(n):
             sig[S_ff + i * S] = w[wl.Cqr + i * S]
     else:
-        bl.inverse_dynamics_jet(kind, lp, bo.P, bo.mc, w, rq, rqd, rqdd, wl.qr_d, wl.qr_dd,
-                                w, wl.Cqr, wl.Gh, wl.CqG, wl.Mh, S)                    # tau_d, tau_d', tau_d''
+        bl.inverse_dynamics_jet(kind, n, lp, bo.P, bo.mc, w, rq, rqd, rqdd, wl.qr_d, wl.qr_dd,
+                                w, wl.Cqr, wl.Gh, wl.CqG, wl.Mh, wl.tp, S)                    # tau_d, tau_d', tau_d''
         for i in range(n):
             Ki = lp[bo.K + i * S]
             thd = w[rq + i * S] + w[wl.Cqr + i * S] / Ki                               # (P1)

@@ -66,7 +66,7 @@ def rac_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind_, n_, n_par
     measured q, theta, q' and theta'.
     """
     S = S_
-    wl = work_layout(n_, n_par_, n_mc_, S, l)
+    wl = work_layout(kind_, n_, n_par_, n_mc_, S, l)
     ll = law_layout_dims(lp, n_, n_par_, n_mc_, S, l, code_)
     n = ll.n
     npar = ll.n_par

@@ -106,7 +106,7 @@ def raoftc_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind_, n_, n_
     literal ints.  Reads the measured q, theta and the reference (q_d, q_d', q_d'').
     """
     S = S_
-    wl = work_layout(n_, n_par_, n_mc_, S, l)
+    wl = work_layout(kind_, n_, n_par_, n_mc_, S, l)
     ll = law_layout_dims(lp, n_, n_par_, n_mc_, S, l, code_)
     n = ll.n
     npar = ll.n_par
@@ -134,7 +134,7 @@ def raoftc_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind_, n_, n_
     for i in range(n):                                                              # eq. (33)
         w[wl.alpha + i * S] = w[wl.qr_dd + i * S] + lam_c * sig[S_s + i * S]        # q_r'' + lambda_c s
     if ll.reading == READING_PAPER:
-        rigid_M(kind, lp, ll.P_true, w, wl.tl, w, wl.Mx, S)                         # K = lc (M + J) - Ks, TRUE M
+        rigid_M(kind, n, lp, ll.P_true, lp, ll.mc, w, wl.tl, w, wl.Mx, S)                         # K = lc (M + J) - Ks, TRUE M
     else:
         for k in range(n * n):
             w[wl.Mx + k * S] = w[wl.Mh + k * S]                                     # K = lc (M_hat + J) - Ks

@@ -77,7 +77,7 @@ def spong_composite_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind
     S = S_
     n = n_
     kind = kind_
-    wl = work_layout(n_, n_par_, n_mc_, S, l)
+    wl = work_layout(kind_, n_, n_par_, n_mc_, S, l)
     bo = bl.baseline_layout(n_, n_par_, n_mc_, S, l)
     KP = bo.G
     KD = bo.G + n * S
@@ -91,10 +91,10 @@ def spong_composite_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind
     sb = l + so * S
     S_e, S_us, S_uf = sb, sb + n * S, sb + 2 * n * S
 
-    rigid_trig(kind, w, mq, w, wl.tl, S)
-    rigid_M(kind, lp, bo.P, w, wl.tl, w, wl.Mh, S)                                # nominal M(q)
-    rigid_Cv(kind, lp, bo.P, w, wl.tl, w, mqd, w, mqd, w, wl.Cqr, S)              # C(q, q') q'
-    rigid_G(kind, lp, bo.P, lp, bo.mc, w, wl.tl, w, wl.Gh, S)                     # G(q)
+    rigid_trig(kind, n, lp, bo.mc, w, mq, w, wl.tl, S)
+    rigid_M(kind, n, lp, bo.P, lp, bo.mc, w, wl.tl, w, wl.Mh, S)                              # nominal M(q)
+    rigid_Cv(kind, n, lp, bo.P, lp, bo.mc, w, wl.tl, w, mqd, w, mqd, w, wl.Cqr, S)            # C(q, q') q'
+    rigid_G(kind, n, lp, bo.P, lp, bo.mc, w, wl.tl, w, wl.Gh, S)                   # G(q)
     for i in range(n):
         e = w[rq + i * S] - w[mq + i * S]
         sig[S_e + i * S] = e

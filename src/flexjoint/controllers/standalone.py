@@ -58,7 +58,7 @@ class Controller:
         self.n_par = int(self.kernel[4])
         self.full_state = bool(self.kernel[1])
         self._dims = (law.id, int(plant.kernel()[0]), n, self.n_par, int(self.kernel[5]))
-        self._wl = py(work_layout)(n, self.n_par, int(self.kernel[5]))
+        self._wl = py(work_layout)(int(plant.kernel()[0]), n, self.n_par, int(self.kernel[5]))
         nc = law.state_size(n, self.n_par)
         self._names = law.signals
         # a packaged reference runs compiled inside the step; any other callable t -> (q_d, q_d', q_d'') in Python

@@ -713,3 +713,39 @@ def ndof_Y(n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, wk, wo, S=1)
             Y[y + 8 * S] = s0 * yz0 + s1 * yz1 + s2 * yz2
             Y[y + 9 * S] = s0 * zz0 + s1 * zz1 + s2 * zz2
             j = int(mc[_jbase(mco, j, S)])
+
+
+@njit(nrt=False)
+def ndof_potential(n, P, po, mc, mco, tr, to, wk, wo, S=1):
+    """Gravity potential U(q) = -sum_i g . (m_i p_i + R_i h_i), p_i and R_i body i's origin and rotation in the
+    base frame (forward kinematics x = R_i x_i + p_i down the tree), so that G = dU/dq (energy checks)."""
+    g0, g1, g2 = _ld3(mc, mco, S)
+    X = wo                                   # per body: R (9) then p (3) in the base frame, 12 per body
+    U = 0.0
+    for i in range(n):
+        b = _jbase(mco, i, S)
+        par = int(mc[b])
+        R = _ldR(tr, to + (11 * i + 2) * S, S)
+        p0, p1, p2 = _ld3(mc, b + 10 * S, S)
+        o = X + 12 * i * S
+        if par < 0:
+            for k in range(9):
+                wk[o + k * S] = R[k]
+            _st3(wk, o + 9 * S, S, p0, p1, p2)
+        else:
+            op = X + 12 * par * S
+            Rp = _ldR(wk, op, S)
+            for r in range(3):
+                for c in range(3):
+                    wk[o + (3 * r + c) * S] = (Rp[3 * r] * R[c] + Rp[3 * r + 1] * R[3 + c]
+                                               + Rp[3 * r + 2] * R[6 + c])
+            x0, x1, x2 = _Rx(Rp, p0, p1, p2)
+            q0, q1, q2 = _ld3(wk, op + 9 * S, S)
+            _st3(wk, o + 9 * S, S, q0 + x0, q1 + x1, q2 + x2)
+        Rw = _ldR(wk, o, S)
+        pb = po + 10 * i * S
+        m = P[pb]
+        h0, h1, h2 = _Rx(Rw, P[pb + S], P[pb + 2 * S], P[pb + 3 * S])
+        w0, w1, w2 = _ld3(wk, o + 9 * S, S)
+        U -= g0 * (m * w0 + h0) + g1 * (m * w1 + h1) + g2 * (m * w2 + h2)
+    return U

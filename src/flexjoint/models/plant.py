@@ -16,11 +16,11 @@ import math
 import numpy as np
 from numba.extending import register_jitable
 
-from .._jit import call_kernel, literal_entry, njit, py
+from .._jit import call_kernel, call_with_kind, literal_entry, njit, py
 from .._layout import CODE_COULOMB, CODE_GIVEN, plant_layout, plant_layout_dims, work_layout
 from .._linalg import solve_spd
 from .._rk4 import rk4_stage_state, rk4_update
-from .rigid import rigid_Cv, rigid_G, rigid_M, rigid_potential, rigid_trig
+from .rigid import rigid_Cv, rigid_G, rigid_M, rigid_potential, rigid_trig, trig_size
 from .two_link import RigidModel
 
 
@@ -106,7 +106,7 @@ class FlexibleJointPlant:
     def rhs(self, x, u, tau_d=None) -> np.ndarray:
         """dx/dt for one state (Python convenience around :func:`plant_rhs`)."""
         n = self.n
-        wl = py(work_layout)(n, self.rigid.n_par, len(self.rigid.mc))
+        wl = py(work_layout)(self.rigid.kind, n, self.rigid.n_par, len(self.rigid.mc))
         w = np.zeros(wl.size)
         w[wl.u:wl.u + n] = u
         if tau_d is not None:
@@ -137,7 +137,7 @@ class FlexibleJointPlant:
 
     @cached_property
     def _wl(self):
-        return py(work_layout)(self.n, self.rigid.n_par, len(self.rigid.mc))
+        return py(work_layout)(self.rigid.kind, self.n, self.rigid.n_par, len(self.rigid.mc))
 
     @cached_property
     def _stepper(self):
@@ -173,17 +173,17 @@ def plant_kernel(pp, x, dx, do, w, l, S_, code_, kind_, n_, n_par_, n_mc_, trig_
     it is read there instead of computed again (three sin/cos pairs fewer per right-hand side).
     """
     S = S_
-    wl = work_layout(n_, n_par_, n_mc_, S, l)
+    wl = work_layout(kind_, n_, n_par_, n_mc_, S, l)
     pl = plant_layout_dims(pp, n_, n_par_, n_mc_, S, l)
     n = pl.n
     db = l + do * S
     coulomb = (code_ & CODE_COULOMB) != 0 or (code_ & CODE_GIVEN) == 0
     tp = wl.tl if trig_in_law else wl.tp
     if not trig_in_law:
-        rigid_trig(kind_, x, l, w, tp, S)                                         # cos, sin of q
-    rigid_M(kind_, pp, pl.P, w, tp, w, wl.M, S)                                   # M(q)
-    rigid_Cv(kind_, pp, pl.P, w, tp, x, l + 2 * n * S, x, l + 2 * n * S, w, wl.pa, S)  # C(q, q') q'
-    rigid_G(kind_, pp, pl.P, pp, pl.mc, w, tp, w, wl.pb, S)                       # G(q)
+        rigid_trig(kind_, n, pp, pl.mc, x, l, w, tp, S)                                         # cos, sin of q
+    rigid_M(kind_, n, pp, pl.P, pp, pl.mc, w, tp, w, wl.M, S)                                 # M(q)
+    rigid_Cv(kind_, n, pp, pl.P, pp, pl.mc, w, tp, x, l + 2 * n * S, x, l + 2 * n * S, w, wl.pa, S)  # C(q, q') q'
+    rigid_G(kind_, n, pp, pl.P, pp, pl.mc, w, tp, w, wl.pb, S)                     # G(q)
     for i in range(n):
         q_i = x[l + i * S]
         thd = x[l + (3 * n + i) * S]
@@ -219,14 +219,14 @@ def plant_energy(pp, x) -> float:
     """1/2 q'^T M q' + 1/2 theta'^T J theta' + 1/2 (theta-q)^T K (theta-q) + U(q)."""
     pl = plant_layout(pp)
     n = pl.n
-    x = np.asarray(x, float)
+    x = np.ascontiguousarray(x, dtype=float)
     M = np.zeros(n * n)
-    tr = np.zeros(4 * n)
-    rigid_trig(pl.kind, x, 0, tr, 0)
-    rigid_M(pl.kind, pp, pl.P, tr, 0, M, 0)
+    tr = np.zeros(trig_size(pl.kind, n))
+    call_with_kind(rigid_trig, pl.kind, n, pp, pl.mc, x, 0, tr, 0)
+    call_with_kind(rigid_M, pl.kind, n, pp, pl.P, pp, pl.mc, tr, 0, M, 0)
     M = M.reshape(n, n)
     q, th, qd, thd = x[:n], x[n:2 * n], x[2 * n:3 * n], x[3 * n:4 * n]
     J = pp[pl.J:pl.J + n]
     K = pp[pl.K:pl.K + n]
-    U = rigid_potential(pl.kind, pp, pl.P, pp, pl.mc, x, 0)
+    U = call_with_kind(rigid_potential, pl.kind, n, pp, pl.P, pp, pl.mc, x, 0, tr, 0)
     return float(0.5 * qd @ M @ qd + 0.5 * np.sum(J * thd ** 2) + 0.5 * np.sum(K * (th - q) ** 2) + U)

@@ -13,7 +13,9 @@ at its offset + k S: S = 1 for one run, S = W when the batch steps W runs in
 SIMD lanes (simulation/lanes.py).
 
 The robot is chosen by an integer ``kind``; each robot adds its kernels and
-one branch per dispatcher below (docs/extending.md).
+one branch per dispatcher below (docs/extending.md): the paper's two-link
+closed form, and n-DOF revolute trees from a URDF (models/ndof.py), with
+the full or the base inertial parameters.
 """
 from __future__ import annotations
 
@@ -21,18 +23,15 @@ import math
 
 from .._jit import njit
 from .._trig import sin_cos
+from .ndof import ndof_C, ndof_Cv, ndof_G, ndof_id, ndof_M, ndof_potential, ndof_trig, ndof_Y
 
-#: kind id of the two-link arm of the paper's section 6 (ref. [23]).
-TWO_LINK = 0
+from .._kinds import NDOF, NDOF_BASE, TWO_LINK, trig_size  # noqa: F401  (kind ids, re-exported)
 
 
 # --------------------------------------------------------------------------
 # Two-link arm of section 6 (docs/fidelity.md, 'Plant and section-6 model', fixes the garbled G).
 # P = (p1, p2, p3, p4, p5), mc = (g,)
 # --------------------------------------------------------------------------
-#: size of the trig block of each kind
-TWO_LINK_NTRIG = 4
-
 
 @njit(nrt=False)
 def two_link_trig(q, qo, tr, to, S=1):
@@ -128,63 +127,138 @@ def two_link_potential(P, po, mc, mco, q, qo):
 
 
 # --------------------------------------------------------------------------
-# Dispatchers: one branch per robot kind.  An unknown kind is refused when
-# the model is built (models/two_link.py), so the kernels need no error path.
+# n-DOF trees from a URDF (models/ndof.py, models/urdf.py).
+# NDOF:      P = pi (10 per body), mc = the packed tree (ndof_mc_size(n) entries).
+# NDOF_BASE: P = pi_b (the r base parameters, models/base_params.py), mc = the packed tree, then r and the
+#            r base columns; the kernels evaluate M, C, G with pi' = pi_b in the base columns and 0 in the
+#            others, which gives exactly M, C, G of every pi with K pi = pi_b: Y pi = Y_b pi_b (B1) at every
+#            (q, q', beta, alpha), and M, C, G are read off Y pi by linearity.
+# The trig block of these kinds is followed by their scratch (ndof_work_size), in the same array.
 # --------------------------------------------------------------------------
 @njit(nrt=False)
-def rigid_trig(kind, q, qo, tr, to, S=1):
+def _scratch(n, to, S):
+    """Offset of the n-DOF kernels' scratch, after the 11 n entries of the trig block proper."""
+    return to + 11 * n * S
+
+
+@njit(nrt=False)
+def _expand(n, P, po, mc, mco, tr, to, S):
+    """pi' of NDOF_BASE (pi_b in the base columns, 0 elsewhere) -> tr at the returned offset."""
+    e = to + (47 * n + 6 * n * n) * S
+    for k in range(10 * n):
+        tr[e + k * S] = 0.0
+    h = mco + (3 + 16 * n) * S
+    r = int(mc[h])
+    for k in range(r):
+        tr[e + int(mc[h + (1 + k) * S]) * S] = P[po + k * S]
+    return e
+
+
+@njit(nrt=False)
+def base_Y(n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S=1):
+    """Y_b = Y[:, base columns] of (B1) (row-major n x r at Y[yo:])."""
+    yf = to + (57 * n + 6 * n * n) * S
+    ndof_Y(n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, tr, yf, tr, _scratch(n, to, S), S)
+    h = mco + (3 + 16 * n) * S
+    r = int(mc[h])
+    for i in range(n):
+        for k in range(r):
+            Y[yo + (i * r + k) * S] = tr[yf + (i * 10 * n + int(mc[h + (1 + k) * S])) * S]
+
+
+# --------------------------------------------------------------------------
+# Dispatchers: one branch per robot kind, folded away for a literal kind (the engines pass it as one).
+# Every dispatcher takes the joint count n and the model constants mc; a kind ignores what it does not
+# need.  An unknown kind is refused when the model is built (models/two_link.py), so the kernels need no
+# error path.
+# --------------------------------------------------------------------------
+@njit(nrt=False)
+def rigid_trig(kind, n, mc, mco, q, qo, tr, to, S=1):
     """The configuration's transcendental terms of robot ``kind`` -> tr[to:] (once per evaluation)."""
     if kind == TWO_LINK:
         two_link_trig(q, qo, tr, to, S)
-
-
-def trig_size(kind: int, n: int) -> int:
-    """Entries of the trig block (the work layout reserves 4 n)."""
-    return {TWO_LINK: TWO_LINK_NTRIG}[kind]
+    else:
+        ndof_trig(n, mc, mco, q, qo, tr, to, S)
 
 
 @njit(nrt=False)
-def rigid_M(kind, P, po, tr, to, M, mo, S=1):
+def rigid_M(kind, n, P, po, mc, mco, tr, to, M, mo, S=1):
     """M(q) of robot ``kind`` (Property 1: symmetric positive definite)."""
     if kind == TWO_LINK:
         two_link_M(P, po, tr, to, M, mo, S)
+    elif kind == NDOF:
+        ndof_M(n, P, po, mc, mco, tr, to, M, mo, tr, _scratch(n, to, S), S)
+    else:
+        ndof_M(n, tr, _expand(n, P, po, mc, mco, tr, to, S), mc, mco, tr, to, M, mo, tr, _scratch(n, to, S), S)
 
 
 @njit(nrt=False)
-def rigid_Cv(kind, P, po, tr, to, qd, qdo, v, vo, out, oo, S=1):
+def rigid_Cv(kind, n, P, po, mc, mco, tr, to, qd, qdo, v, vo, out, oo, S=1):
     """C(q, q') v of robot ``kind``."""
     if kind == TWO_LINK:
         two_link_Cv(P, po, tr, to, qd, qdo, v, vo, out, oo, S)
+    elif kind == NDOF:
+        ndof_Cv(n, P, po, mc, mco, tr, to, qd, qdo, v, vo, out, oo, tr, _scratch(n, to, S), S)
+    else:
+        ndof_Cv(n, tr, _expand(n, P, po, mc, mco, tr, to, S), mc, mco, tr, to, qd, qdo, v, vo, out, oo, tr,
+                _scratch(n, to, S), S)
 
 
 @njit(nrt=False)
-def rigid_C(kind, P, po, tr, to, qd, qdo, C, co, S=1):
+def rigid_C(kind, n, P, po, mc, mco, tr, to, qd, qdo, C, co, S=1):
     """C(q, q') of robot ``kind`` (Property 2: M' - 2C skew-symmetric)."""
     if kind == TWO_LINK:
         two_link_C(P, po, tr, to, qd, qdo, C, co, S)
+    elif kind == NDOF:
+        ndof_C(n, P, po, mc, mco, tr, to, qd, qdo, C, co, tr, _scratch(n, to, S), S)
+    else:
+        ndof_C(n, tr, _expand(n, P, po, mc, mco, tr, to, S), mc, mco, tr, to, qd, qdo, C, co, tr,
+               _scratch(n, to, S), S)
 
 
 @njit(nrt=False)
-def rigid_G(kind, P, po, mc, mco, tr, to, out, oo, S=1):
+def rigid_G(kind, n, P, po, mc, mco, tr, to, out, oo, S=1):
     """G(q) of robot ``kind``."""
     if kind == TWO_LINK:
         two_link_G(P, po, mc, mco, tr, to, out, oo, S)
+    elif kind == NDOF:
+        ndof_G(n, P, po, mc, mco, tr, to, out, oo, tr, _scratch(n, to, S), S)
+    else:
+        ndof_G(n, tr, _expand(n, P, po, mc, mco, tr, to, S), mc, mco, tr, to, out, oo, tr, _scratch(n, to, S), S)
 
 
 @njit(nrt=False)
-def rigid_Y(kind, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S=1):
+def rigid_Y(kind, n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S=1):
     """Regressor Y(q, q', beta, alpha) of robot ``kind`` (Property 3, eq. (31))."""
     if kind == TWO_LINK:
         two_link_Y(mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S)
+    elif kind == NDOF:
+        ndof_Y(n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, tr, _scratch(n, to, S), S)
+    else:
+        base_Y(n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S)
 
 
 @njit(nrt=False)
-def rigid_potential(kind, P, po, mc, mco, q, qo):
-    """Gravity potential of robot ``kind``."""
+def rigid_id(kind, n, P, po, mc, mco, tr, to, qd, qdo, qdd, qddo, out, oo, S=1):
+    """Inverse dynamics M(q) q'' + C(q, q') q' + G(q) of an n-DOF ``kind`` (recursive Newton-Euler); the
+    trig block at tr[to:] computed for q.  (The two-link baselines use their closed-form jet instead.)"""
+    if kind == NDOF:
+        ndof_id(n, P, po, mc, mco, tr, to, qd, qdo, qdd, qddo, out, oo, tr, _scratch(n, to, S), S)
+    elif kind == NDOF_BASE:
+        ndof_id(n, tr, _expand(n, P, po, mc, mco, tr, to, S), mc, mco, tr, to, qd, qdo, qdd, qddo, out, oo, tr,
+                _scratch(n, to, S), S)
+
+
+@njit(nrt=False)
+def rigid_potential(kind, n, P, po, mc, mco, q, qo, tr, to):
+    """Gravity potential of robot ``kind`` (G = dU/dq); tr: a trig block of trig_size(kind, n) entries."""
     if kind == TWO_LINK:
         return two_link_potential(P, po, mc, mco, q, qo)
-    return 0.0
+    rigid_trig(kind, n, mc, mco, q, qo, tr, to)
+    if kind == NDOF:
+        return ndof_potential(n, P, po, mc, mco, tr, to, tr, _scratch(n, to, 1))
+    return ndof_potential(n, tr, _expand(n, P, po, mc, mco, tr, to, 1), mc, mco, tr, to, tr, _scratch(n, to, 1))
 
 
 #: robot kinds the kernels know
-KINDS = {TWO_LINK: "two-link"}
+KINDS = {TWO_LINK: "two-link", NDOF: "n-DOF tree (URDF)", NDOF_BASE: "n-DOF tree (URDF), base parameters"}

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._jit import call_with_kind
-from .rigid import KINDS, TWO_LINK, rigid_C, rigid_Cv, rigid_G, rigid_M, rigid_potential, rigid_trig, rigid_Y
+from .rigid import KINDS, TWO_LINK, rigid_C, rigid_Cv, rigid_G, rigid_M, rigid_potential, rigid_trig, rigid_Y, trig_size
 
 #: Section-6 parameter vector (docs/fidelity.md, 'Plant and section-6 model'; Jinkun Liu's texts).
 P_SECTION6 = (2.90, 0.76, 0.87, 3.04, 0.87)
@@ -59,40 +59,47 @@ class RigidModel:
     # Python-side evaluation (tests, docs, users); the kernels do the work, with the kind compiled in
     # as the engine's kernels have it (one compilation serves both).
     def trig(self, q) -> np.ndarray:
-        """The configuration's transcendental terms that M, C, G, Y read (models/rigid.py)."""
-        out = np.zeros(4 * self.n)
-        call_with_kind(rigid_trig, self.kind, _v(q), 0, out, 0)
+        """The configuration's transcendental terms that M, C, G, Y read, with the kind's scratch after them
+        (models/rigid.py)."""
+        out = np.zeros(trig_size(self.kind, self.n))
+        call_with_kind(rigid_trig, self.kind, self.n, self._mc, 0, _v(q), 0, out, 0)
         return out
 
     def M(self, q, P=None) -> np.ndarray:
         out = np.zeros(self.n * self.n)
-        call_with_kind(rigid_M, self.kind, self._P(P), 0, self.trig(q), 0, out, 0)
+        call_with_kind(rigid_M, self.kind, self.n, self._P(P), 0, self._mc, 0, self.trig(q), 0, out, 0)
         return out.reshape(self.n, self.n)
 
     def C(self, q, qd, P=None) -> np.ndarray:
         out = np.zeros(self.n * self.n)
-        call_with_kind(rigid_C, self.kind, self._P(P), 0, self.trig(q), 0, _v(qd), 0, out, 0)
+        call_with_kind(rigid_C, self.kind, self.n, self._P(P), 0, self._mc, 0, self.trig(q), 0, _v(qd), 0, out, 0)
         return out.reshape(self.n, self.n)
 
     def Cv(self, q, qd, v, P=None) -> np.ndarray:
         out = np.zeros(self.n)
-        call_with_kind(rigid_Cv, self.kind, self._P(P), 0, self.trig(q), 0, _v(qd), 0, _v(v), 0, out, 0)
+        call_with_kind(rigid_Cv, self.kind, self.n, self._P(P), 0, self._mc, 0, self.trig(q), 0, _v(qd), 0, _v(v),
+                       0, out, 0)
         return out
 
     def G(self, q, P=None) -> np.ndarray:
         out = np.zeros(self.n)
-        call_with_kind(rigid_G, self.kind, self._P(P), 0, _v(self.mc), 0, self.trig(q), 0, out, 0)
+        call_with_kind(rigid_G, self.kind, self.n, self._P(P), 0, self._mc, 0, self.trig(q), 0, out, 0)
         return out
 
     def Y(self, q, qd, beta, alpha) -> np.ndarray:
         """Regressor of eq. (31): Y P = M alpha + C(q, q') beta + G."""
         out = np.zeros(self.n * self.n_par)
-        call_with_kind(rigid_Y, self.kind, _v(self.mc), 0, self.trig(q), 0, _v(qd), 0, _v(beta), 0, _v(alpha),
-                       0, out, 0)
+        call_with_kind(rigid_Y, self.kind, self.n, self._mc, 0, self.trig(q), 0, _v(qd), 0, _v(beta), 0,
+                       _v(alpha), 0, out, 0)
         return out.reshape(self.n, self.n_par)
 
     def potential(self, q, P=None) -> float:
-        return float(call_with_kind(rigid_potential, self.kind, self._P(P), 0, _v(self.mc), 0, _v(q), 0))
+        tr = np.zeros(trig_size(self.kind, self.n))
+        return float(call_with_kind(rigid_potential, self.kind, self.n, self._P(P), 0, self._mc, 0, _v(q), 0, tr, 0))
+
+    @property
+    def _mc(self) -> np.ndarray:
+        return _v(self.mc)
 
     def _P(self, P):
         return _v(self.P if P is None else P)

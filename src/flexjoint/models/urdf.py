@@ -112,6 +112,30 @@ class ArmModel:
                         self.axes, pi, self.gravity, self.lower, self.upper, self.velocity_limit,
                         self.effort_limit)
 
+    def rigid_model(self, J, base: bool = False, name: str | None = None):
+        """The RigidModel of this arm that the plant, the laws and the engines take (models/rigid.py).
+
+        ``J``: the motor inertias (1 or n entries, kg m^2): a URDF has none.  ``base``: adapt and simulate with
+        the r base parameters pi_b = K pi (models/base_params.py; kind NDOF_BASE) instead of the full 10 n
+        (kind NDOF); both give the same M, C and G.
+        """
+        from .rigid import NDOF, NDOF_BASE
+        from .two_link import RigidModel
+        n = self.n
+        Jv = np.atleast_1d(np.asarray(J, dtype=float))
+        if Jv.size == 1:
+            Jv = np.full(n, Jv[0])
+        if Jv.shape != (n,) or not np.all(np.isfinite(Jv) & (Jv > 0)):
+            raise ValueError(f"plant.J: needs 1 or {n} positive entries (motor inertias, kg m^2), got {Jv.tolist()}")
+        mc = self.mc()
+        if not base:
+            return RigidModel(NDOF, n, tuple(self.pi), tuple(mc), tuple(Jv), name or self.name)
+        from .base_params import base_parameters
+        bp = base_parameters(self)
+        mcb = np.concatenate([mc, [bp.rank], np.asarray(bp.columns, float)])
+        return RigidModel(NDOF_BASE, n, tuple(float(v) for v in bp.reduce(self.pi)), tuple(mcb), tuple(Jv),
+                          name or f"{self.name} (base parameters)")
+
     # ---- Python-side evaluation (tests, docs, users) ---------------------------------------------
     # The kernels do the work, called with n as an ordinary int: one compilation serves every robot.
     # The engines will compile them for a literal n (``_jit.call_literal``), as benchmarks/ndof.py does.

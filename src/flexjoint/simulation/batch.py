@@ -75,7 +75,7 @@ def batch_kernel(PP3, LP, RP, bounds, steps, LEVELS, DP, X0, shared, MEM, NREAL,
     R = (total - 1) + 2
     n = n_
     W = W_
-    rows = lane_rows(LP[0], law_, n_, n_par_, n_mc_)[-1]
+    rows = lane_rows(LP[0], law_, kind_, n_, n_par_, n_mc_)[-1]
     nth = max(1, min(threads, G))
     for th in prange(nth):                # one set of work arrays per thread, groups th, th + nth, ...
         buf = np.empty(rows * W)

@@ -58,7 +58,7 @@ def closed_loop_kernel(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, in
     outside, simulation/lanes.py).  (l, S_, code_): lane, stride and law code,
     as the law kernels' (controllers/registry.py); do and so count rows.
     """
-    wl = work_layout(n_, n_par_, n_mc_, S_, l)
+    wl = work_layout(kind_, n_, n_par_, n_mc_, S_, l)
     n = wl.n
     if inputs:
         reference_eval(rp, t, w, wl.ref)
@@ -101,7 +101,7 @@ def law_dims(pp, lp) -> tuple[int, int, int, int, int]:
 
 def work_size(pp) -> int:
     """Entries of the work space for the robot of packed plant ``pp``."""
-    return py(work_layout)(*dims(pp)[1:]).size
+    return py(work_layout)(*dims(pp)).size
 
 
 @njit(nrt=False)
@@ -121,7 +121,7 @@ def rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
     unrolled n-loops and constant offsets, 1.6 times faster than with
     run-time dimensions.
     """
-    wl = work_layout(n_, n_par_, n_mc_)
+    wl = work_layout(kind_, n_, n_par_, n_mc_)
     n = wl.n
     nx = x.shape[0]
     k = 0
@@ -179,7 +179,7 @@ def initial_controller_state(pp, lp, rp, x_plant0, t0: float = 0.0) -> np.ndarra
     """Controller state reset from the first measurement (q(0), theta(0) [, velocities])."""
     n = int(pp[1])
     n_par = int(lp[4])
-    wl = py(work_layout)(n, n_par, int(pp[3]))
+    wl = py(work_layout)(int(pp[0]), n, n_par, int(pp[3]))
     w = np.zeros(wl.size)
     reference_eval(rp, t0, w, wl.ref)
     py(load_measurement)(int(lp[1]), n, np.ascontiguousarray(x_plant0, dtype=float), w, wl)

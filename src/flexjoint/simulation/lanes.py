@@ -34,7 +34,7 @@ LANES = 8
 
 
 @njit(nrt=False)
-def lane_rows(buf, law_, n, n_par, n_mc):
+def lane_rows(buf, law_, kind, n, n_par, n_mc):
     """Row offsets of the lane buffer: x, x of the stage, the RK4 sum of slopes, the stage's slope, plant, law,
     signals, work; and the rows in all.
 
@@ -51,7 +51,7 @@ def lane_rows(buf, law_, n, n_par, n_mc):
     LP = PP + npp
     SG = LP + nlp
     WK = SG + law_n_signals(law_) * n
-    return nx, X, XT, ACC, DX, PP, LP, SG, WK, WK + work_layout(n, n_par, n_mc).size
+    return nx, X, XT, ACC, DX, PP, LP, SG, WK, WK + work_layout(kind, n, n_par, n_mc).size
 
 
 @njit(nrt=False)
@@ -79,7 +79,7 @@ def lanes_rhs(t, buf, seg, tmp, levels0, W_, code_, law_, kind_, n_, n_par_, n_m
     numba's clamping of the slices' starts (with it the loop stayed scalar).
     """
     W = W_
-    _nx, _X, XT, _ACC, DX, PP, LP_, SG, WK, rows = lane_rows(buf, law_, n_, n_par_, n_mc_)
+    _nx, _X, XT, _ACC, DX, PP, LP_, SG, WK, rows = lane_rows(buf, law_, kind_, n_, n_par_, n_mc_)
     if buf.shape[0] < rows * W:
         return                                       # never (lanes_run's buffer); it tells LLVM the slices' offsets
     xs = buf[XT * W:]
@@ -94,12 +94,12 @@ def lanes_rhs(t, buf, seg, tmp, levels0, W_, code_, law_, kind_, n_, n_par_, n_m
 
 
 @njit(nrt=False)
-def _rk4_combine(buf, st, a, W_, law_, n_, n_par_, n_mc_):
+def _rk4_combine(buf, st, a, W_, law_, kind_, n_, n_par_, n_mc_):
     """After stage st < 3: add its slope (DX) to the RK4 sum (ACC) with weight 1, 2, 2 and set the next stage's
     state XT = x + a DX.  The sum is (((k1 + 2 k2) + 2 k3) + k4), as engine.rk4_core's, operation for operation
     (k4 is added by :func:`_rk4_update`)."""
     W = W_
-    nx, X, XT, ACC, DX, _PP, _LP, _SG, _WK, rows = lane_rows(buf, law_, n_, n_par_, n_mc_)
+    nx, X, XT, ACC, DX, _PP, _LP, _SG, _WK, rows = lane_rows(buf, law_, kind_, n_, n_par_, n_mc_)
     if buf.shape[0] < rows * W:
         return
     x = buf[X * W:]
@@ -118,11 +118,11 @@ def _rk4_combine(buf, st, a, W_, law_, n_, n_par_, n_mc_):
 
 
 @njit(nrt=False)
-def _rk4_update(buf, h6, blowup, W_, law_, n_, n_par_, n_mc_):
+def _rk4_update(buf, h6, blowup, W_, law_, kind_, n_, n_par_, n_mc_):
     """x += h/6 (RK4 sum + k4, k4 in DX) and XT = x, for every lane; returns how many entries left the bounds
     (all lanes together)."""
     W = W_
-    nx, X, XT, ACC, DX, _PP, _LP, _SG, _WK, rows = lane_rows(buf, law_, n_, n_par_, n_mc_)
+    nx, X, XT, ACC, DX, _PP, _LP, _SG, _WK, rows = lane_rows(buf, law_, kind_, n_, n_par_, n_mc_)
     if buf.shape[0] < rows * W:
         return 0
     x = buf[X * W:]
@@ -151,8 +151,8 @@ def lanes_run(buf, tmp, levels0, mem, PPs, LP, RP, LEVELS, DP, X0, shared, bound
     """
     W = W_
     n = n_
-    nx, X, XT, _ACC, _DX, PP, LP_, _SG, WK, _rows = lane_rows(buf, law_, n_, n_par_, n_mc_)
-    wl = work_layout(n_, n_par_, n_mc_)          # rows (the lanes' offsets are l + row W)
+    nx, X, XT, _ACC, _DX, PP, LP_, _SG, WK, _rows = lane_rows(buf, law_, kind_, n_, n_par_, n_mc_)
+    wl = work_layout(kind_, n_, n_par_, n_mc_)          # rows (the lanes' offsets are l + row W)
     wks = buf[WK * W:]
     npp = PPs.shape[2]
     for l in range(W):
@@ -195,10 +195,10 @@ def lanes_run(buf, tmp, levels0, mem, PPs, LP, RP, LEVELS, DP, X0, shared, bound
                         break
                 if st < 3:
                     cn = 1.0 if st == 2 else 0.5         # the next stage's c
-                    _rk4_combine(buf, st, cn * h, W_, law_, n_, n_par_, n_mc_)
+                    _rk4_combine(buf, st, cn * h, W_, law_, kind_, n_, n_par_, n_mc_)
             if final:
                 break
-            nbad = _rk4_update(buf, h / 6.0, blowup, W_, law_, n_, n_par_, n_mc_)
+            nbad = _rk4_update(buf, h / 6.0, blowup, W_, law_, kind_, n_, n_par_, n_mc_)
             if nbad == 0 and alive == W:
                 continue
             for l in range(W):

@@ -119,7 +119,7 @@ def sampled_run(PPs, lp, rp, bounds, steps, levels, dp, x0, every, delay, sens, 
     (law_, kind_, n_, n_par_, n_mc_): the law's id and the robot's dimensions, compiled in as constants (call
     through flexjoint._jit.call_with_dims with extra=1, as engine.rk4_core).
     """
-    wl = work_layout(n_, n_par_, n_mc_)
+    wl = work_layout(kind_, n_, n_par_, n_mc_)
     n = wl.n
     z = int(0)                        # an int64 zero offset: a literal 0 would compile the law a second time
     w = np.zeros(wl.size)

@@ -80,7 +80,7 @@ def closed_loop_jacobian(plant, controller, reference, disturbance=None, x0=None
     _, levels, dp = dist.kernel(max(t, 1e-9) * 2 + 1.0)
     xp0 = plant.rest_state(np.zeros(n)) if x0 is None else np.asarray(x0, float)
     x = np.concatenate([xp0, initial_controller_state(pp, lp, rp, xp0, t)])
-    wl = py(work_layout)(n, int(lp[4]), int(lp[5]))
+    wl = py(work_layout)(int(pp[0]), n, int(lp[4]), int(lp[5]))
     w = np.zeros(wl.size)
     sig = np.zeros(len(law_of(lp).signals) * n)
     nx = x.size

@@ -137,7 +137,7 @@ def frozen_time_eigenvalues(plant, controller, reference, disturbance=None, *, T
     pp, lp, rp = plant.kernel(), controller.kernel(plant), reference.kernel()
     from ..simulation.disturbance import Disturbance
     _, levels, dp = (disturbance or Disturbance(n=plant.n)).kernel(T)
-    wl = py(work_layout)(plant.n, int(lp[4]), int(lp[5]))
+    wl = py(work_layout)(plant.rigid.kind, plant.n, int(lp[4]), int(lp[5]))
     w = np.zeros(wl.size)
     sig = np.zeros(len(law_of(lp).signals) * plant.n)
     out = []
