@@ -46,3 +46,39 @@ def paper_figures(results: dict, out_dir, dist_window=(1.0, 2.0)) -> list:
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def joint_grid_figure(result, title: str, joint_names=None, max_cols: int = 4):
+    """The tracking errors and the torques of an n-joint run, one panel per joint each: two grids of
+    ceil(n / cols) x cols panels (cols = min(n, max_cols)), errors above, torques below (2 n axes in all).
+    Returns the matplotlib Figure (the caller saves and closes it)."""
+    import math
+
+    import numpy as np
+    n = result.n
+    cols = min(n, max_cols)
+    rows = math.ceil(n / cols)
+    names = list(joint_names) if joint_names is not None and len(joint_names) == n else None
+    fig = plt.figure(figsize=(3.6 * cols, 2.3 * 2 * rows + 0.8), dpi=110, layout="constrained")
+    top, bottom = fig.subfigures(2, 1)
+    for sub, what, label, scale, color in ((top, "e", "e (1e-3 rad)", 1e3, "C0"),
+                                           (bottom, "u", "u (Nm)", 1.0, "C3")):
+        axes = np.atleast_1d(sub.subplots(rows, cols, squeeze=False, sharex=True)).ravel()
+        data = result.e if what == "e" else result.u
+        for i in range(n):
+            ax = axes[i]
+            ax.plot(result.t, data[:, i] * scale, lw=0.8, color=color)
+            joint = f"joint {i + 1}" + (f" ({names[i]})" if names else "")
+            ax.set_title(("tracking error, " if what == "e" else "torque, ") + joint, fontsize=8)
+            ax.tick_params(labelsize=7)
+            ax.grid(alpha=0.3)
+            if i % cols == 0:
+                ax.set_ylabel(label, fontsize=8)
+            if i >= n - cols:
+                ax.set_xlabel("t (s)", fontsize=8)
+                ax.tick_params(labelbottom=True)
+        for ax in axes[n:]:
+            ax.remove()
+        sub.suptitle("tracking errors" if what == "e" else "torques", fontsize=9)
+    fig.suptitle(title)
+    return fig

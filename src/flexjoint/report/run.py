@@ -12,9 +12,17 @@ from ..metrics.table1 import to_jsonable  # noqa: E402
 from .outputs import NULL_NOTE, dumps, staged  # noqa: E402
 
 
-def run_figure(result, path, title: str) -> None:
-    """Tracking errors (top) and torques (bottom), one column per joint."""
+def run_figure(result, path, title: str, joint_names=None) -> None:
+    """Tracking errors (top) and torques (bottom), one panel per joint: one column per joint for n <= 2 (the
+    two-link figure, as it was), two grids of panels for more joints (report/figures.py::joint_grid_figure).
+    The PNG's metadata 'flexjoint-panels' says how many panels of each (e.g. 'e:7 u:7')."""
     n = result.n
+    if n > 2:
+        from .figures import joint_grid_figure
+        fig = joint_grid_figure(result, title, joint_names)
+        fig.savefig(path, metadata={"flexjoint-panels": f"e:{n} u:{n}"})
+        plt.close(fig)
+        return
     fig, axes = plt.subplots(2, n, figsize=(4.2 * n, 5.2), dpi=110, layout="constrained", squeeze=False)
     for i in range(n):
         ax = axes[0, i]
@@ -42,5 +50,7 @@ def write_run_outputs(scenario, result, metrics: dict, out: Path) -> list[Path]:
                "simulation": result.settings.get("simulation"), "metrics": to_jsonable(metrics),
                "units": {"time": "s", "angle": "rad", "torque": "Nm"}, "null": NULL_NOTE}
         (tmp / "metrics.json").write_text(dumps(doc, indent=2))
-        run_figure(result, tmp / "run.png", f"{scenario.name}: {result.controller}")
+        arm = getattr(scenario, "arm", None)
+        run_figure(result, tmp / "run.png", f"{scenario.name}: {result.controller}",
+                   getattr(arm, "joint_names", None))
     return written

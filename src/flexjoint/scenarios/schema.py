@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import functools
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -25,7 +26,8 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_serializer, model_validator
+from pydantic import (BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError, field_validator,
+                      model_serializer, model_validator)
 
 Vec = Union[float, list[float]]
 
@@ -46,6 +48,11 @@ class _Strict(BaseModel):
 class PlantChangeModel(_Strict):
     """From time t on, the true plant has parameters P, or carries a point payload (kg) at the tip of link 2.
 
+    For a URDF robot (plant.robot other than "two-link") the payload is a point mass m_p attached to the
+    LAST body at ``payload_offset`` c (m, in the last joint's frame, default [0, 0, 0]); its inertial
+    parameters (m, m c, I about the joint frame's origin) become m + m_p, h + m_p c and
+    I + m_p (|c|^2 1 - c c^T), and P is refused (the URDF gives the inertial parameters).
+
     For the two-link parameterisation (p1 = m1 lc1^2 + m2 l1^2 + I1, p2 = m2 lc2^2 + I2,
     p3 = m2 l1 lc2, p4 = m1 lc1 + m2 l1, p5 = m2 lc2), a point mass m at distance l2
     from joint 2 adds m (l1^2, l2^2, l1 l2, l1, l2).  The section-6 P has p3 = p5, so
@@ -56,10 +63,81 @@ class PlantChangeModel(_Strict):
     P: list[float] | None = None
     payload: float | None = None
     link_lengths: list[float] = Field(default_factory=lambda: [1.0, 1.0])
+    payload_offset: list[float] | None = None     # URDF robots: the point (m) in the last joint's frame
+
+    @model_serializer(mode="wrap")
+    def _no_offset(self, handler):
+        d = handler(self)             # the two-link dumps stay as they were
+        if self.payload_offset is None:
+            d.pop("payload_offset", None)
+        return d
+
+
+#: the packaged robots of plant.robot: "two-link" is the paper's closed form (models/two_link.py), the others
+#: URDF files read by Pinocchio (models/robots/__init__.py)
+ROBOT_NAMES = ("two-link", "two-link-urdf", "three-link", "panda")
+
+
+class RobotTableModel(_Strict):
+    """plant.robot = {urdf = "path", locked = [...], base_parameters = true, gravity = 9.81, srdf = "path"}:
+    any URDF of revolute joints (models/urdf.py).  Relative paths are resolved against the scenario file's
+    folder (as reference CSV files are).  ``srdf``: rotor parameters, J_i = rotorInertia_i * gear_ratio_i^2."""
+
+    urdf: str
+    locked: list[str] = Field(default_factory=list)
+    base_parameters: bool | None = None
+    gravity: float | None = None
+    srdf: str | None = None
+
+
+def _robot_tag(v):
+    return "robot-table" if isinstance(v, dict) or isinstance(v, RobotTableModel) else "robot-name"
+
+
+RobotField = Annotated[Union[Annotated[str, Tag("robot-name")], Annotated[RobotTableModel, Tag("robot-table")]],
+                       Discriminator(_robot_tag)]
 
 
 class PlantModel(_Strict):
-    robot: Literal["two-link"] = "two-link"
+    """The robot, its motors and its springs.
+
+    ``robot``: a packaged robot's name (ROBOT_NAMES; default "two-link", the paper's closed form, unchanged)
+    or a table for any URDF (RobotTableModel).  For URDF robots the URDF gives the inertial parameters
+    (``P`` is refused), ``J`` and ``stiffness`` are per joint (1 or n entries; the packaged robots' defaults
+    and their sources are models/robots/__init__.py::MOTOR_DEFAULTS; a URDF table's defaults are J = 0.1 kg m^2
+    and K = 1e4 Nm/rad, the section-6 values, ASSUMED), and ``g`` is the gravity magnitude (URDF: along -z).
+
+    ``base_parameters``: the rigid model of a URDF robot adapts and simulates the r base (identifiable)
+    parameters pi_b = K pi (kind NDOF_BASE, models/base_params.py) when true, the full 10 n inertial
+    parameters (kind NDOF) when false.  Both give the same M, C and G, so the plant is the same; the
+    difference is what the adaptive laws estimate.  Default **true** for URDF robots: the adaptive laws
+    then adapt identifiable combinations only (fewer parameters, no drift along the regressor's null
+    space), and P_hat(0) = P is the base vector of the URDF's pi.  Not allowed for "two-link", whose five
+    parameters already are the base parameters.
+    """
+
+    robot: RobotField = "two-link"
+    base_parameters: bool | None = None
+
+    @field_validator("robot")
+    @classmethod
+    def _known_robot(cls, v):
+        if isinstance(v, str) and v not in ROBOT_NAMES:
+            raise ValueError(f"must be one of {', '.join(ROBOT_NAMES)} or a table {{urdf = \"path\", ...}}, "
+                             f"got {v!r}")
+        return v
+
+    @model_serializer(mode="wrap")
+    def _urdf_dump(self, handler):
+        d = handler(self)             # a URDF robot's dump leaves out what it does not use or did not set
+        if self.robot != "two-link":
+            for k in ("P", "J", "stiffness", "base_parameters"):
+                if k not in self.model_fields_set:
+                    d.pop(k, None)
+        elif "base_parameters" not in self.model_fields_set:
+            d.pop("base_parameters", None)
+        return d
+
     P: list[float] = Field(default_factory=lambda: [2.90, 0.76, 0.87, 3.04, 0.87])
     g: float = 9.81
     J: Vec = Field(default_factory=lambda: [0.1, 0.1])
@@ -301,7 +379,7 @@ def _allowed(model_cls, loc) -> list[str]:
 
 def _is_tag(p) -> bool:
     p = str(p)
-    return (p in ("sines", "quintic", "csv", "float", "int", "str", "list", "bool")
+    return (p in ("sines", "quintic", "csv", "float", "int", "str", "list", "bool", "robot-name", "robot-table")
             or "[" in p or p.startswith(("function", "literal", "union", "nullable")))
 
 
@@ -375,6 +453,7 @@ class Scenario:
     plant_changes: list = None
     sampled: object = None
     nominal: object = None
+    arm: object = None               # a URDF robot's ArmModel (joint names, limits); None for 'two-link'
 
     def simulate_kwargs(self) -> dict:
         """Keyword arguments for flexjoint.simulate that this scenario implies."""
@@ -464,6 +543,125 @@ def _controller_spec(c, kw: dict):
     return law.spec(**kw)
 
 
+def payload_pi(pi, mass: float, offset) -> tuple[float, ...]:
+    """The 10 n inertial parameters ``pi`` (Pinocchio's order (m, mcx, mcy, mcz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz)
+    per body, I about the joint frame's origin) with a point mass ``mass`` (kg) attached to the LAST body at
+    ``offset`` c (m, in the last joint's frame): m += m_p, h += m_p c, I += m_p (|c|^2 1 - c c^T)."""
+    out = np.array(pi, dtype=float)
+    c = np.asarray(offset, dtype=float)
+    b = out.size - 10
+    Ip = mass * (float(c @ c) * np.eye(3) - np.outer(c, c))
+    out[b] += mass
+    out[b + 1:b + 4] += mass * c
+    out[b + 4:b + 10] += (Ip[0, 0], Ip[0, 1], Ip[1, 1], Ip[0, 2], Ip[1, 2], Ip[2, 2])
+    return tuple(float(v) for v in out)
+
+
+@dataclass(frozen=True)
+class _Robot:
+    """A URDF robot of a scenario: its arm, motor inertias J, stiffnesses K and the choice of parameters."""
+
+    arm: object
+    J: tuple
+    K: tuple
+    base: bool
+
+    def rigid(self, arm):
+        return _rigid_model(arm, self.J, self.base)
+
+
+@functools.lru_cache(maxsize=32)
+def _load_arm(path: str, mtime: float, locked: tuple, gravity: float):
+    from ..models.urdf import load_urdf
+    return load_urdf(path, locked=locked, gravity=gravity)
+
+
+@functools.lru_cache(maxsize=16)
+def _packaged_arm(name: str, gravity: float):
+    from ..models.robots import SCENARIO_ROBOTS
+    return SCENARIO_ROBOTS[name](gravity=gravity)
+
+
+@functools.lru_cache(maxsize=64)
+def _rigid_model(arm, J: tuple, base: bool):
+    return arm.rigid_model(J, base=base)       # the base parameters' QR is the slow part: cached per arm
+
+
+def _urdf_robot(pm, base_dir) -> _Robot:
+    """plant.robot for a URDF robot (a packaged name other than 'two-link', or a table): arm, J, K, base."""
+    from ..models.robots import MOTOR_DEFAULTS, srdf_rotor_inertias
+    table = pm.robot if isinstance(pm.robot, RobotTableModel) else None
+    if "P" in pm.model_fields_set:
+        raise ScenarioError("plant.P: not for a URDF robot; the URDF gives the inertial parameters "
+                            "(plant.P is the closed-form 'two-link' arm's)")
+    base = True
+    if table is not None and table.base_parameters is not None:
+        if pm.base_parameters is not None and pm.base_parameters != table.base_parameters:
+            raise ScenarioError("plant.base_parameters: differs from plant.robot.base_parameters; give one")
+        base = table.base_parameters
+    elif pm.base_parameters is not None:
+        base = pm.base_parameters
+    g = pm.g
+    if table is not None and table.gravity is not None:
+        if "g" in pm.model_fields_set and pm.g != table.gravity:
+            raise ScenarioError("plant.robot.gravity: differs from plant.g; give one")
+        if not (np.isfinite(table.gravity) and table.gravity >= 0):
+            raise ScenarioError(f"plant.robot.gravity: must be >= 0 m/s^2, got {table.gravity:g}")
+        g = table.gravity
+    srdf = None
+
+    def resolve(key, v):
+        p = Path(v).expanduser()
+        if not p.is_absolute() and base_dir is not None:
+            p = Path(base_dir) / p
+        if not p.is_file():
+            raise ScenarioError(f"plant.robot.{key}: no such file {str(p)!r}")
+        return p.resolve()
+
+    if table is None:
+        name = pm.robot
+        try:
+            arm = _packaged_arm(name, float(g))
+        except ImportError as exc:
+            raise ScenarioError(f"plant.robot: {name!r} {str(exc).splitlines()[0]}") from None
+        dflt = MOTOR_DEFAULTS[name]
+        J0, K0 = dflt.J, dflt.K
+    else:
+        path = resolve("urdf", table.urdf)
+        locked = tuple(table.locked)
+        try:
+            arm = _load_arm(str(path), path.stat().st_mtime, locked, float(g))
+        except ImportError as exc:
+            raise ScenarioError(f"plant.robot.urdf: {str(exc).splitlines()[0]}") from None
+        except ValueError as exc:
+            msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            key = "plant.robot.locked" if msg.startswith("locked:") else "plant.robot.urdf"
+            raise ScenarioError(f"{key}: {msg.split(': ', 1)[1] if msg.startswith('locked:') else msg}"
+                                ) from None
+        except Exception as exc:                    # Pinocchio's parser raises plain exceptions
+            raise ScenarioError(f"plant.robot.urdf: {path.name} is not a readable URDF "
+                                f"({str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__})") from None
+        J0, K0 = (0.1,), (1.0e4,)                   # ASSUMED: the section-6 values (PlantModel docstring)
+        if table.srdf is not None:
+            srdf = resolve("srdf", table.srdf)
+            if "J" in pm.model_fields_set:
+                raise ScenarioError("plant.J: plant.robot.srdf gives the motor inertias; give one of them")
+            try:
+                J0 = srdf_rotor_inertias(path, srdf, locked, arm.joint_names)
+            except ValueError as exc:
+                msg = str(exc).splitlines()[0]
+                raise ScenarioError(f"plant.robot.{msg}") from None
+    n = arm.n
+    J = J0 if "J" not in pm.model_fields_set else pm.J
+    K = K0 if "stiffness" not in pm.model_fields_set else pm.stiffness
+    Jv, Kv = _vec("plant.J", J, n), _vec("plant.stiffness", K, n)
+    for label, v in (("plant.J", Jv), ("plant.stiffness", Kv)):
+        if not np.all(v > 0):
+            raise ScenarioError(f"{label}: must be positive (one entry per joint of {arm.name}, n = {n}), "
+                                f"got {_fmt_input(v.tolist())}")
+    return _Robot(arm, tuple(float(v) for v in Jv), tuple(float(v) for v in Kv), bool(base))
+
+
 def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> Scenario:
     """Validate a scenario dict and build its objects; raises ScenarioError (one line per problem)."""
     from ..models.plant import FlexibleJointPlant
@@ -478,16 +676,27 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
     except ValidationError as exc:
         raise ScenarioError(all_lines(exc)) from None
     bad = _Problems()
-    n = 2                                   # the two-link arm (the only robot of the schema)
+    n = 2                                   # the two-link arm, unless plant.robot names another
     rigid = plant = spec = ref = dist = x0 = sampled = nominal = None
     changes = []
     pm = m.plant
+    urdf = pm.robot != "two-link"
+    robot = None                            # a URDF robot: its _Robot (arm, J, base)
     with bad.section():
         if pm.g <= 0:
             raise ScenarioError(f"plant.g: must be positive, got {pm.g:g}")
-        rigid = two_link(P=pm.P, g=pm.g, J=tuple(_vec("plant.J", pm.J, 2)))
+        if not urdf:
+            if pm.base_parameters is not None:
+                raise ScenarioError("plant.base_parameters: only for URDF robots; the closed-form 'two-link' "
+                                    "arm's five parameters already are its base parameters")
+            rigid = two_link(P=pm.P, g=pm.g, J=tuple(_vec("plant.J", pm.J, 2)))
+            K = tuple(np.atleast_1d(np.asarray(pm.stiffness, float)))
+        else:
+            robot = _urdf_robot(pm, base_dir)
+            rigid = robot.rigid(robot.arm)
+            K = robot.K
         n = rigid.n
-        plant = FlexibleJointPlant(rigid, K=tuple(np.atleast_1d(np.asarray(pm.stiffness, float))),
+        plant = FlexibleJointPlant(rigid, K=K,
                                    damping=pm.damping, motor_viscous=pm.motor_viscous,
                                    motor_coulomb=pm.motor_coulomb, coulomb_velocity=pm.coulomb_velocity)
     for i, ch in enumerate(pm.changes):
@@ -495,6 +704,26 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
             lab = f"plant.changes[{i}]"
             if (ch.P is None) == (ch.payload is None):
                 raise ScenarioError(f"{lab}: give exactly one of P or payload")
+            if urdf:
+                if ch.P is not None:
+                    raise ScenarioError(f"{lab}.P: not for a URDF robot (the URDF gives the inertial parameters); "
+                                        "use payload (kg) and payload_offset (m, in the last joint's frame)")
+                if "link_lengths" in ch.model_fields_set:
+                    raise ScenarioError(f"{lab}.link_lengths: only for the closed-form 'two-link' arm; a URDF "
+                                        "robot's payload sits at payload_offset (m, in the last joint's frame)")
+                if ch.payload < 0:
+                    raise ScenarioError(f"{lab}.payload: must be >= 0 kg, got {ch.payload:g}")
+                c = _vec(f"{lab}.payload_offset", [0.0, 0.0, 0.0] if ch.payload_offset is None
+                         else ch.payload_offset, 3)
+                if robot is None or plant is None:
+                    continue
+                from dataclasses import replace as _replace
+                arm2 = robot.arm.with_pi(payload_pi(robot.arm.pi, ch.payload, c))
+                changes.append((ch.t, _replace(plant, rigid=robot.rigid(arm2))))
+                continue
+            if ch.payload_offset is not None:
+                raise ScenarioError(f"{lab}.payload_offset: only for URDF robots; the 'two-link' arm's payload "
+                                    "sits at the tip of link 2 (link_lengths)")
             if ch.P is not None:
                 Pn = ch.P
             else:
@@ -585,14 +814,23 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
         elif c.P_hat0_scale != 1.0:
             if not c.P_hat0_scale > 0:
                 raise ScenarioError(f"controller.P_hat0_scale: must be positive, got {c.P_hat0_scale:g}")
-            kw["P_hat0"] = tuple(np.asarray(pm.P, float) * c.P_hat0_scale)
+            if rigid is None:
+                raise ScenarioError("controller.P_hat0_scale: needs a valid plant (see the plant.* problems)")
+            kw["P_hat0"] = tuple(np.asarray(rigid.P, float) * c.P_hat0_scale)
         spec = _controller_spec(c, kw)
         if plant is not None:
             if c.nominal is not None:
                 from dataclasses import replace as _rep
                 nm = c.nominal
-                nrig = two_link(P=nm.P if nm.P is not None else rigid.P, g=pm.g,
-                                J=tuple(_vec("controller.nominal.J", nm.J, n)) if nm.J is not None else rigid.J)
+                if urdf and nm.P is not None:
+                    raise ScenarioError("controller.nominal.P: not for a URDF robot (the URDF gives the inertial "
+                                        "parameters); controller.nominal takes J and stiffness")
+                if urdf:
+                    nrig = _rep(rigid, J=tuple(float(v) for v in _vec("controller.nominal.J", nm.J, n))
+                                if nm.J is not None else rigid.J)
+                else:
+                    nrig = two_link(P=nm.P if nm.P is not None else rigid.P, g=pm.g,
+                                    J=tuple(_vec("controller.nominal.J", nm.J, n)) if nm.J is not None else rigid.J)
                 nominal = _rep(plant, rigid=nrig, J=nrig.J,
                                K=tuple(_vec("controller.nominal.stiffness", nm.stiffness, n))
                                if nm.stiffness is not None else plant.K)
@@ -670,7 +908,8 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
                                 f"got {mm.t_dist_off:g}")
     if bad.lines:
         raise ScenarioError(bad.lines)
-    return Scenario(m, source, plant, spec, ref, dist, x0, changes, sampled, nominal)
+    return Scenario(m, source, plant, spec, ref, dist, x0, changes, sampled, nominal,
+                    robot.arm if robot is not None else None)
 
 
 def check_csv(path: Path, columns=None) -> None:

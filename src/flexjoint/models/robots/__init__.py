@@ -26,7 +26,10 @@ Both packaged files are written by :func:`two_link_urdf` and :func:`three_link_u
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from ..urdf import ArmModel, load_urdf
 
@@ -127,3 +130,71 @@ def panda(gravity: float = 9.81, locked=PANDA_FINGERS) -> ArmModel:
 
 #: packaged robots by name: a function of gravity that returns the ArmModel
 ROBOTS = {"two-link": two_link_arm, "three-link": three_link_arm, "panda": panda}
+
+
+# ---- motor data for the scenarios (plant.robot, scenarios/schema.py) -------------------------------------
+@dataclass(frozen=True)
+class MotorDefaults:
+    """Default motor inertias J (kg m^2, reflected to the link side) and joint stiffnesses K (Nm/rad) of a
+    packaged robot, and where they come from (``source``: a citation, or ``ASSUMED ...``)."""
+
+    J: tuple[float, ...]
+    K: tuple[float, ...]
+    source: str
+
+
+#: the defaults of plant.J and plant.stiffness for each packaged robot of the scenarios (a URDF carries no
+#: motor data); plant.J / plant.stiffness in a scenario replace them
+MOTOR_DEFAULTS = {
+    "two-link-urdf": MotorDefaults(
+        (0.1, 0.1), (1.0e4, 1.0e4),
+        "the paper's section 6 (J = 0.1 I kg m^2; K = 1e4 I Nm/rad, docs/fidelity.md), as for 'two-link'"),
+    "three-link": MotorDefaults(
+        (0.1, 0.1, 0.1), (1.0e4, 1.0e4, 1.0e4),
+        "ASSUMED defaults (no source): J = 0.1 kg m^2 and K = 1e4 Nm/rad per joint, the section-6 values"),
+    "panda": MotorDefaults(
+        (0.3, 0.3, 0.3, 0.3, 0.1, 0.1, 0.1), (1.0e4, 1.0e4, 1.0e4, 1.0e4, 5.0e3, 5.0e3, 5.0e3),
+        "ASSUMED defaults: example-robot-data has no rotor data for the Panda.  J = 0.3 kg m^2 on joints 1-4 and "
+        "0.1 on 5-7 (reflected harmonic-drive rotor inertia, order of magnitude); K = 1e4 Nm/rad on joints 1-4 "
+        "and 5e3 on 5-7 (harmonic-drive joint stiffness, order of magnitude)"),
+}
+
+#: packaged robot names of the scenario key plant.robot: the ArmModel of each (a function of gravity)
+SCENARIO_ROBOTS = {"two-link-urdf": two_link_arm, "three-link": three_link_arm, "panda": panda}
+
+
+def srdf_rotor_inertias(urdf, srdf, locked=(), joint_names=None) -> tuple[float, ...]:
+    """Reflected rotor inertias J_i = rotorInertia_i * rotorGearRatio_i^2 (kg m^2) from the ``<rotor_params>``
+    of an SRDF (``<joint name=".." mass="rotor inertia" gear_ratio=".."/>``), read by
+    ``pinocchio.loadRotorParameters`` onto the URDF's model (``locked`` joints removed as load_urdf does).
+
+    ``joint_names``: the order of the result (default the model's joints).  A ValueError naming the joint
+    when a joint gets no positive J (missing from the SRDF, or mass / gear_ratio 0).
+    """
+    from ..urdf import _pin, pinocchio_model
+    pin = _pin()
+    srdf = Path(srdf)
+    if not srdf.is_file():
+        raise ValueError(f"srdf: no such file {str(srdf)!r}")
+    model = pinocchio_model(urdf, locked)
+    try:
+        pin.loadRotorParameters(model, str(srdf), False)
+    except Exception as exc:                        # pinocchio raises a plain Exception on bad XML
+        raise ValueError(f"srdf: {srdf.name} has no readable rotor parameters "
+                         f"({str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__})") from None
+    names = [str(s) for s in model.names][1:]
+    inertia = [float(x) for x in model.rotorInertia]
+    ratio = [float(x) for x in model.rotorGearRatio]
+    J = {}
+    for j, name in enumerate(names):
+        jm = model.joints[j + 1]
+        J[name] = inertia[jm.idx_v] * ratio[jm.idx_v] ** 2
+    order = names if joint_names is None else list(joint_names)
+    out = []
+    for name in order:
+        v = J.get(name, 0.0)
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"srdf: joint {name!r} gets J = rotorInertia * gear_ratio^2 = {v:g} from {srdf.name}; "
+                             "give it mass > 0 and gear_ratio > 0 in <rotor_params>, or leave srdf out and set plant.J")
+        out.append(float(v))
+    return tuple(out)
