@@ -53,6 +53,7 @@ from flexjoint.controllers.laws import law_eval
 from flexjoint.metrics import table1_metrics
 from flexjoint.scenarios.schema import ControllerModel, ScenarioError, build, packaged, packaged_data, set_path
 from flexjoint.simulation import Disturbance, Pulse, section6_disturbance, section6_reference
+from flexjoint.simulation.reference import SumOfSines
 from flexjoint.simulation.batch import BatchRun, run_batch
 from flexjoint.simulation.engine import closed_loop_rhs, initial_controller_state
 from flexjoint.simulation.result import state_names
@@ -236,7 +237,7 @@ def check_batch_equals_single(name):
     """A batch lane's Table I row equals table1_metrics of simulate at the same dt, bit for bit.  The members
     differ in stiffness and (by +-5 %) in every float gain."""
     spec = spec_of(name)
-    plants = [FlexibleJointPlant(two_link(), K=k) for k in K_BATCH]
+    plants = [PLANT.with_stiffness(k) for k in K_BATCH]
     specs = [spec, scaled(spec, 1.05), scaled(spec, 0.95)]
     runs = [BatchRun(p, c, REF, DIST, params={"K": k}) for p, c, k in zip(plants, specs, K_BATCH)]
     out = run_batch(runs, T=T_BATCH, dt=DT_BATCH)
@@ -351,10 +352,14 @@ def _kernel_eval(lp, xc, q, th, qd, thd, t):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_output_feedback_reads_no_velocity(name):
+    check_output_feedback(name)
+
+
+def check_output_feedback(name):
     rng = np.random.default_rng(13)
     law, ctrl, q, th, xc = _probe(name, rng)
     t = 0.0137
-    garbage = [rng.normal(size=N) * 1e3, np.array([np.nan, np.inf])[:N], np.full(N, -1e300)]
+    garbage = [rng.normal(size=N) * 1e3, np.resize([np.nan, np.inf], N), np.full(N, -1e300)]
     if law.full_state:
         zero = np.zeros(N)
         u0, d0, _ = ctrl.derivative(t, xc, q, th, qdot=zero, thetadot=zero)
@@ -604,6 +609,123 @@ def test_registry_contract(name):
     settings = spec.settings()
     assert isinstance(settings, dict)
     assert isinstance(spec.name, str) and spec.name
+
+
+# ---------------------------------------------------------------------------------------------------------
+# 9. other arms: the 3-link planar arm and the 7-DOF Panda from their URDFs (n-DOF kernels, base parameters)
+# ---------------------------------------------------------------------------------------------------------
+#: gains for the arms where a law's defaults are the paper's two-link tuning: RA-OFTC with K_s = 80 diverges
+#: on both (measured: 0.29 s on the 3-link arm, 0.04 s on the Panda); K_s = 20 tracks on both
+ARM_GAINS = {"ra-oftc": dict(Ks=20.0)}
+#: which laws run on the Panda (its cold compiles are the slowest: about 10 s per engine per law on 2 cores)
+PANDA_LAWS = ("ra-oftc", "spong-composite")
+_TWO_LINK_CASE = dict(PLANT=PLANT, REF=REF, DIST=DIST, N=N, N_PAR=N_PAR, N_MC=N_MC, PULSE=PULSE,
+                      spec_of=spec_of)
+
+
+def _arm_case(arm_name):
+    pytest.importorskip("pinocchio")
+    from flexjoint.models import robots
+    if arm_name == "panda":
+        try:
+            arm = robots.panda()
+        except ImportError as exc:                       # example-robot-data (flexjoint[robots]) missing
+            pytest.skip(str(exc))
+        J, K = [0.3] * 4 + [0.1] * 3, [1e4] * 4 + [5e3] * 3
+    else:
+        arm = robots.three_link_arm()
+        J, K = 0.1, 1e4
+    plant = FlexibleJointPlant(arm.rigid_model(J=J, base=True), K=K)
+    n = plant.n
+    rng = np.random.default_rng(n)
+    # one sine per joint about q = 0 (the rest state the checks start from), distinct frequencies
+    ref = SumOfSines([[0.2]] * n, [[float(w)] for w in rng.uniform(4.0, 8.0, n)], [[0.0]] * n, (0.0,) * n)
+    dist = Disturbance(n=n, pulses=(Pulse(0.05, 0.1, tuple(rng.uniform(-3, 3, n))),))
+    pulse = Disturbance(n=n, pulses=(Pulse(0.0041, 0.0077, tuple(rng.uniform(-3, 3, n))),))
+
+    def arm_spec_of(name):
+        return registry.get(name).spec(**ARM_GAINS.get(name, {}))
+
+    return dict(PLANT=plant, REF=ref, DIST=dist, N=n, N_PAR=plant.rigid.n_par, N_MC=len(plant.rigid.mc),
+                PULSE=pulse, spec_of=arm_spec_of)
+
+
+@pytest.fixture(scope="module", params=["three-link", "panda"])
+def arm(request):
+    """Swap this module's case (plant, reference, disturbance, dimensions, gains) for an arm's, so that the
+    checks above run on it unchanged; the two-link case is restored afterwards."""
+    case = _arm_case(request.param)
+    g = globals()
+    g.update(case)
+    engine_run.cache_clear()
+    yield request.param
+    g.update(_TWO_LINK_CASE)
+    engine_run.cache_clear()
+
+
+ARM_CHECKS = {"shapes": check_shapes, "output_feedback": check_output_feedback,
+              "step_equals_sampled": check_step_equals_sampled_engine,
+              "derivative": check_derivative_reproduces_engine, "closed_loop_is_plant": check_closed_loop_is_the_plant}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_arm_conformance(arm, name):
+    """Every check of sections 1, 2, 4 and 5 on the arm; section 6's batch check (at T = 0.3 s) for the laws
+    of PANDA_LAWS (the lanes' parallel kernel is the slowest compile: about 20 s per law and arm)."""
+    if arm == "panda" and name not in PANDA_LAWS:
+        pytest.skip(f"the Panda runs {', '.join(PANDA_LAWS)} (cold compiles; the 3-link arm runs every law)")
+    for what, check in ARM_CHECKS.items():
+        check(name)
+    a = engine_run(name)
+    b = simulate(PLANT, spec_of(name), REF, DIST, T=T_RUN, dt=DT)
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.u, b.u)
+    assert np.abs(a.x[:, :N] - a.x[0, :N]).max() > 1e-3                 # it moved
+    if name not in PANDA_LAWS:
+        return                                   # the batch lanes' check for two laws per arm (CI time)
+    g = globals()
+    old = g["T_BATCH"]
+    g["T_BATCH"] = 0.3
+    try:
+        check_batch_equals_single(name)
+    finally:
+        g["T_BATCH"] = old
+
+
+_NOJIT_ARM = textwrap.dedent("""
+    import pickle, sys
+    import numpy as np
+    import numba
+    assert numba.config.DISABLE_JIT, "NUMBA_DISABLE_JIT not honoured"
+    from flexjoint import simulate
+    with open(sys.argv[1], "rb") as fh:
+        job = pickle.load(fh)
+    out = {}
+    for name, spec in job["specs"].items():
+        r = simulate(job["plant"], spec, job["ref"], job["dist"], T=job["T"], dt=job["dt"])
+        out[name] = np.concatenate([r.x[-1], r.u[-1], r.x[len(r.t) // 2], r.u[len(r.t) // 2]])
+    np.savez(sys.argv[2], **out)
+""")
+
+
+def test_arm_disable_jit_equals_compiled(tmp_path):
+    """NUMBA_DISABLE_JIT=1 equals the compiled run on the 3-link arm, for every law (the n-DOF kernels as
+    plain Python; the Panda's would take minutes)."""
+    case = _arm_case("three-link")
+    specs = {n: case["spec_of"](n) for n in NAMES}
+    job, out = tmp_path / "job.pkl", tmp_path / "out.npz"
+    with open(job, "wb") as fh:
+        pickle.dump({"specs": specs, "plant": case["PLANT"], "ref": case["REF"], "dist": case["PULSE"],
+                     "T": T_NOJIT, "dt": DT}, fh)
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    proc = subprocess.run([sys.executable, "-c", _NOJIT_ARM, str(job), str(out)], env=env, capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    with np.load(out) as f:
+        for name, spec in specs.items():
+            r = simulate(case["PLANT"], spec, case["REF"], case["PULSE"], T=T_NOJIT, dt=DT)
+            jit = np.concatenate([r.x[-1], r.u[-1], r.x[len(r.t) // 2], r.u[len(r.t) // 2]])
+            np.testing.assert_allclose(f[name], jit, rtol=1e-12, atol=1e-12, err_msg=name)
 
 
 # ---------------------------------------------------------------------------------------------------------
