@@ -227,10 +227,17 @@ def _overrides(data: dict, sets) -> dict:
 
 
 def _cmd_scenarios(args) -> int:
-    from ..scenarios.schema import load_packaged, packaged
+    from ..scenarios.schema import ScenarioError, load_packaged, packaged, packaged_data, robot_scenarios
     for name in packaged():
         sc = load_packaged(name)
-        print(f"{name:16s} {sc.controller.name:8s} {sc.model.description}")
+        print(f"{name:19s} {sc.controller.name:8s} {sc.model.description}")
+    for name in robot_scenarios():          # URDF robots: need Pinocchio (flexjoint[robots])
+        try:
+            sc = load_packaged(name)
+            print(f"{name:19s} {sc.controller.name:8s} {sc.model.description}")
+        except ScenarioError as exc:
+            data = packaged_data(name)
+            print(f"{name:19s} {'-':8s} {data.get('description', '')} (not available here: {exc.problems[0]})")
     return 0
 
 
@@ -311,16 +318,16 @@ def _cmd_plot(args) -> int:
 
 
 def _load_with_overrides(name, sets, controller=None):
-    from ..scenarios.schema import ScenarioError, build, packaged, packaged_data, read_toml
+    from ..scenarios.schema import ScenarioError, all_packaged, build, packaged_data, read_toml
     from ..studies.sweep import _for_controller
     p = Path(name)
     if p.is_file():
         data = read_toml(p)
         source, base = str(p), p.parent
-    elif name in packaged():
+    elif name in all_packaged():
         data, source, base = packaged_data(name), f"packaged:{name}", None
     else:
-        raise ScenarioError(f"scenario: no such file {name!r} (packaged: {', '.join(packaged())})")
+        raise ScenarioError(f"scenario: no such file {name!r} (packaged: {', '.join(all_packaged())})")
     if controller:
         data = _for_controller(data, controller)
     return build(_overrides(data, sets), source, base)

@@ -23,7 +23,7 @@ import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, ClassVar, Literal, Union
 
 import numpy as np
 from pydantic import (BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError, field_validator,
@@ -115,6 +115,9 @@ class PlantModel(_Strict):
     space), and P_hat(0) = P is the base vector of the URDF's pi.  Not allowed for "two-link", whose five
     parameters already are the base parameters.
     """
+
+    #: listed after the others in 'unknown key; allowed here: ...' (keys of URDF robots only)
+    listed_last: ClassVar[tuple[str, ...]] = ("base_parameters",)
 
     robot: RobotField = "two-link"
     base_parameters: bool | None = None
@@ -374,7 +377,10 @@ def _allowed(model_cls, loc) -> list[str]:
                 if isinstance(c, type) and issubclass(c, BaseModel):
                     nxt = c
         cls = nxt
-    return sorted(cls.model_fields) if cls is not None and hasattr(cls, "model_fields") else []
+    if cls is None or not hasattr(cls, "model_fields"):
+        return []
+    last = getattr(cls, "listed_last", ())
+    return sorted(cls.model_fields, key=lambda k: (k in last, k))
 
 
 def _is_tag(p) -> bool:
@@ -975,17 +981,39 @@ def read_toml(path, what: str = "scenario") -> dict:
 def load(path) -> Scenario:
     """Read and validate a scenario TOML file (or a packaged scenario's name)."""
     p = Path(path)
-    if not p.exists() and str(path) in packaged():
+    if not p.exists() and str(path) in all_packaged():
         return load_packaged(str(path))
     if not p.is_file():
-        raise ScenarioError(f"scenario: no such file {str(path)!r} (packaged scenarios: {', '.join(packaged())})")
+        raise ScenarioError(f"scenario: no such file {str(path)!r} (packaged scenarios: "
+                            f"{', '.join(all_packaged())})")
     return build(read_toml(p), str(p), p.parent)
 
 
+@functools.lru_cache(maxsize=1)
+def _packaged_robots() -> dict:
+    out = {}
+    for f in resources.files(__package__).joinpath("files").iterdir():
+        if f.name.endswith(".toml"):
+            out[f.name[:-5]] = tomllib.loads(f.read_text()).get("plant", {}).get("robot", "two-link")
+    return out
+
+
 def packaged() -> list[str]:
-    """Names of the scenarios shipped with flexjoint."""
-    return sorted(f.name[:-5] for f in resources.files(__package__).joinpath("files").iterdir()
-                  if f.name.endswith(".toml"))
+    """Names of the packaged scenarios of the paper's two-link arm (plant.robot = "two-link"): the set that
+    sweeps, studies and checks iterate over.  The URDF robots' packaged scenarios (three-link-tracking,
+    panda-flexible) need Pinocchio (``flexjoint[robots]``) and are listed by :func:`robot_scenarios`;
+    :func:`all_packaged` lists both, and load / load_packaged / ``flexjoint run`` take any of them."""
+    return sorted(k for k, v in _packaged_robots().items() if v == "two-link")
+
+
+def robot_scenarios() -> list[str]:
+    """Names of the packaged scenarios of URDF robots (plant.robot other than "two-link")."""
+    return sorted(k for k, v in _packaged_robots().items() if v != "two-link")
+
+
+def all_packaged() -> list[str]:
+    """Names of every scenario shipped with flexjoint: :func:`packaged` and :func:`robot_scenarios`."""
+    return sorted(_packaged_robots())
 
 
 def packaged_data(name: str) -> dict:
@@ -994,8 +1022,8 @@ def packaged_data(name: str) -> dict:
 
 
 def load_packaged(name: str) -> Scenario:
-    if name not in packaged():
-        raise ScenarioError(f"scenario: no packaged scenario {name!r}; packaged: {', '.join(packaged())}")
+    if name not in all_packaged():
+        raise ScenarioError(f"scenario: no packaged scenario {name!r}; packaged: {', '.join(all_packaged())}")
     return build(packaged_data(name), f"packaged:{name}")
 
 
