@@ -10,6 +10,9 @@ Measures in one process (warm-up, then the median of --repeat runs):
   (d) batches of paper-scenario runs with varied stiffness, P (+-20 %) and gains, on all cores, dt = 5e-4;
   (e) `flexjoint paper` as a whole process, cold (empty numba cache) and warm;
   (f) one `Controller.step` call from Python (the standalone controller in a user's loop);
+  (g)-(j) n-DOF robots from URDF (the 7-DOF Panda; needs flexjoint[robots], skipped with --no-ndof):
+      one closed-loop right-hand side against Pinocchio's calls for the same work, the 3-s loop against
+      Pinocchio + solve_ivp at equal accuracy, batch runs per second, cold starts (benchmarks/ndof.py);
 plus the cost of one right-hand side against its arithmetic floor.
 Accuracy: max |q - q_ref| against DOP853 (rtol = atol = 1e-12, piecewise).
 Writes the table to docs/performance.md with the machine and the command.
@@ -259,6 +262,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="fewer repeats of the slow baselines (b), (c)")
     ap.add_argument("--batch", type=int, default=1000)
     ap.add_argument("--out", default=str(HERE.parent / "docs" / "performance.md"))
+    ap.add_argument("--no-ndof", action="store_true", help="skip the n-DOF (Panda) section (g)-(j)")
     args = ap.parse_args(argv)
     slow_repeat = 1 if args.quick else args.repeat
     sc = PaperScenario()
@@ -318,6 +322,18 @@ def main(argv=None):
     step_ns = rk4_step_ns(sc)
     say("(f) Controller.step from Python ...")
     ctl_med, ctl_p99, ctl_left = controller_step_us(sc)
+
+    ndof_lines = []
+    if not args.no_ndof:
+        try:
+            import pinocchio  # noqa: F401
+            from flexjoint.models.robots import panda_urdf
+            panda_urdf()
+        except ImportError as e:
+            ndof_lines = ["## n-DOF robots (URDF)\n", f"Not measured: {e} (pip install 'flexjoint[robots]').\n"]
+        else:
+            import ndof
+            ndof_lines, _ = ndof.ndof_report(quick=args.quick, repeat=min(args.repeat, 3), say=say)
 
     base = wb
     lines = []
@@ -395,6 +411,7 @@ def main(argv=None):
     lines.append(f"| (f) Controller.step <= 10 us median from Python | {ctl_med:.2f} us | "
                  f"{'yes' if ctl_med <= 10 else 'no'} |")
     lines.append("")
+    lines.extend(ndof_lines)
     lines.append((HERE / "performance_notes.md").read_text() if (HERE / "performance_notes.md").exists() else "")
     Path(args.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
