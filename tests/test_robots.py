@@ -16,7 +16,7 @@ import pytest
 pytest.importorskip("pinocchio")
 
 from flexjoint import RAC, RAOFTC, FlexibleJointPlant, simulate, two_link  # noqa: E402
-from flexjoint._jit import call_literal  # noqa: E402
+from flexjoint._jit import call_literal, njit  # noqa: E402
 from flexjoint._kinds import NDOF, NDOF_BASE, TWO_LINK, trig_size  # noqa: E402
 from flexjoint.controllers import _baseline as bl  # noqa: E402
 from flexjoint.controllers.specs import CONTROLLERS  # noqa: E402
@@ -95,6 +95,12 @@ def test_urdf_table1_with_adaptation(urdf_plants):
         assert abs(b[k] - a[k]) <= 2e-3 * abs(a[k]), (k, a[k], b[k])
 
 
+@njit
+def _jet_kernel(kind, n, lp, Po, mco, x, qo, d1o, d2o, d3o, d4o, out, t0o, t1o, t2o, Mo, tb, S):
+    """The jet from compiled code, kind and n literal as the engines pass them."""
+    bl.inverse_dynamics_jet(kind, n, lp, Po, mco, x, qo, d1o, d2o, d3o, d4o, out, t0o, t1o, t2o, Mo, tb, S)
+
+
 def _jet(kind, n, P, mc, x5):
     """inverse_dynamics_jet from Python: P then mc packed in lp; q..q'''' in the work array."""
     lp = np.concatenate([P, mc])
@@ -102,7 +108,7 @@ def _jet(kind, n, P, mc, x5):
     w = np.zeros(5 * n + 3 * n + n * n + nt)
     w[:5 * n] = np.concatenate(x5)
     o = 5 * n
-    call_literal(bl.inverse_dynamics_jet, (kind, n, lp, 0, len(P), w, 0, n, 2 * n, 3 * n, 4 * n, w, o, o + n,
+    call_literal(_jet_kernel, (kind, n, lp, 0, len(P), w, 0, n, 2 * n, 3 * n, 4 * n, w, o, o + n,
                                            o + 2 * n, o + 3 * n, o + 3 * n + n * n, 1), (0, 1))
     return w[o:o + n], w[o + n:o + 2 * n], w[o + 2 * n:o + 3 * n], w[o + 3 * n:o + 3 * n + n * n]
 

@@ -44,7 +44,7 @@ import numpy as np
 from .._jit import njit
 from .._kinds import rigid_size
 from .._trig import sin_cos
-from ..models.rigid import TWO_LINK, rigid_id, rigid_M, rigid_trig
+from ..models.rigid import TWO_LINK, by_kind, kind_value, rigid_id, rigid_M, rigid_trig
 from .adaptive import _choice, _vec
 
 HEADER = 10
@@ -297,7 +297,7 @@ def _ndof_jet(kind, n, lp, Po, mco, x, qo, d1o, d2o, d3o, d4o, out, t0o, t1o, t2
             rigid_M(kind, n, lp, Po, lp, mco, x, tb, out, Mo, S)
 
 
-@njit(nrt=False, ir_inline=True)
+@by_kind
 def inverse_dynamics_jet(kind, n, lp, Po, mco, x, qo, d1o, d2o, d3o, d4o, out, t0o, t1o, t2o, Mo, tb, S):
     """tau = M(q) q'' + C(q, q') q' + G(q) (the rigid inverse dynamics, Spong's reduced model's link
     equation) and tau', tau'' along the trajectory given by q, ..., q'''' (all in x); M(q) -> out[Mo:].
@@ -306,11 +306,15 @@ def inverse_dynamics_jet(kind, n, lp, Po, mco, x, qo, d1o, d2o, d3o, d4o, out, t
     tau'' = M q'''' + 2 M' q''' + M'' q'' + (C q')'' + G''
     The robot's parameters P at lp[Po:], its constants at lp[mco:]: the nominal model.  Two-link: the
     closed form; n-DOF trees: :func:`_ndof_jet` (tb: a trig block free to overwrite, the plant's).
+    Dispatched on the literal kind, as models/rigid.py's dispatchers are.
     """
-    if kind == TWO_LINK:
-        _two_link_jet(lp, Po, mco, x, qo, d1o, d2o, d3o, d4o, out, t0o, t1o, t2o, Mo, S)
+    if kind_value(kind) == TWO_LINK:
+        def impl(kind, n, lp, Po, mco, x, qo, d1o, d2o, d3o, d4o, out, t0o, t1o, t2o, Mo, tb, S):
+            _two_link_jet(lp, Po, mco, x, qo, d1o, d2o, d3o, d4o, out, t0o, t1o, t2o, Mo, S)
     else:
-        _ndof_jet(kind, n, lp, Po, mco, x, qo, d1o, d2o, d3o, d4o, out, t0o, t1o, t2o, Mo, tb, S)
+        def impl(kind, n, lp, Po, mco, x, qo, d1o, d2o, d3o, d4o, out, t0o, t1o, t2o, Mo, tb, S):
+            _ndof_jet(kind, n, lp, Po, mco, x, qo, d1o, d2o, d3o, d4o, out, t0o, t1o, t2o, Mo, tb, S)
+    return impl
 
 
 @njit(nrt=False)

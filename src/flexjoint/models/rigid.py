@@ -19,7 +19,13 @@ the full or the base inertial parameters.
 """
 from __future__ import annotations
 
+import functools
 import math
+
+import numpy as np
+from numba.core import types
+from numba.core.errors import TypingError
+from numba.extending import overload
 
 from .._jit import njit
 from .._trig import sin_cos
@@ -167,97 +173,160 @@ def base_Y(n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S=1):
 
 
 # --------------------------------------------------------------------------
-# Dispatchers: one branch per robot kind, folded away for a literal kind (the engines pass it as one).
-# Every dispatcher takes the joint count n and the model constants mc; a kind ignores what it does not
-# need.  An unknown kind is refused when the model is built (models/two_link.py), so the kernels need no
-# error path.
+# Dispatchers: one implementation per robot kind.  Compiled, the kind is a literal int (the engines pass it
+# as one) and only that kind's implementation is compiled into the caller: numba's branch pruning does not
+# fold comparisons of literal ints, so a kind branch in a compiled function would compile every robot's
+# kernels into every run.  From Python (and with NUMBA_DISABLE_JIT=1) the same implementation is called.
+# Every dispatcher takes the joint count n and the model constants mc; a kind ignores what it does not need.
+# An unknown kind is refused when the model is built (models/two_link.py), so the kernels need no error path.
 # --------------------------------------------------------------------------
-@njit(nrt=False)
+def kind_value(kind) -> int:
+    if isinstance(kind, types.IntegerLiteral):
+        return kind.literal_value
+    if isinstance(kind, (int, np.integer)):
+        return int(kind)
+    raise TypingError("the robot kind must be a literal int (the engines pass it as one; from Python use "
+                      "_jit.call_with_kind)")
+
+
+def by_kind(select):
+    """A rigid-body dispatcher from ``select(kind, ...)``, which returns the implementation for that kind."""
+    def dispatch(kind, *args):
+        return select(kind, *args)(kind, *args)
+
+    functools.update_wrapper(dispatch, select)
+    overload(dispatch, prefer_literal=True, jit_options=dict(forceinline=True))(select)
+    return dispatch
+
+
+@by_kind
 def rigid_trig(kind, n, mc, mco, q, qo, tr, to, S=1):
     """The configuration's transcendental terms of robot ``kind`` -> tr[to:] (once per evaluation)."""
-    if kind == TWO_LINK:
-        two_link_trig(q, qo, tr, to, S)
+    if kind_value(kind) == TWO_LINK:
+        def impl(kind, n, mc, mco, q, qo, tr, to, S=1):
+            two_link_trig(q, qo, tr, to, S)
     else:
-        ndof_trig(n, mc, mco, q, qo, tr, to, S)
+        def impl(kind, n, mc, mco, q, qo, tr, to, S=1):
+            ndof_trig(n, mc, mco, q, qo, tr, to, S)
+    return impl
 
 
-@njit(nrt=False)
+@by_kind
 def rigid_M(kind, n, P, po, mc, mco, tr, to, M, mo, S=1):
     """M(q) of robot ``kind`` (Property 1: symmetric positive definite)."""
-    if kind == TWO_LINK:
-        two_link_M(P, po, tr, to, M, mo, S)
-    elif kind == NDOF:
-        ndof_M(n, P, po, mc, mco, tr, to, M, mo, tr, _scratch(n, to, S), S)
+    k = kind_value(kind)
+    if k == TWO_LINK:
+        def impl(kind, n, P, po, mc, mco, tr, to, M, mo, S=1):
+            two_link_M(P, po, tr, to, M, mo, S)
+    elif k == NDOF:
+        def impl(kind, n, P, po, mc, mco, tr, to, M, mo, S=1):
+            ndof_M(n, P, po, mc, mco, tr, to, M, mo, tr, _scratch(n, to, S), S)
     else:
-        ndof_M(n, tr, _expand(n, P, po, mc, mco, tr, to, S), mc, mco, tr, to, M, mo, tr, _scratch(n, to, S), S)
+        def impl(kind, n, P, po, mc, mco, tr, to, M, mo, S=1):
+            ndof_M(n, tr, _expand(n, P, po, mc, mco, tr, to, S), mc, mco, tr, to, M, mo, tr, _scratch(n, to, S), S)
+    return impl
 
 
-@njit(nrt=False)
+@by_kind
 def rigid_Cv(kind, n, P, po, mc, mco, tr, to, qd, qdo, v, vo, out, oo, S=1):
     """C(q, q') v of robot ``kind``."""
-    if kind == TWO_LINK:
-        two_link_Cv(P, po, tr, to, qd, qdo, v, vo, out, oo, S)
-    elif kind == NDOF:
-        ndof_Cv(n, P, po, mc, mco, tr, to, qd, qdo, v, vo, out, oo, tr, _scratch(n, to, S), S)
+    k = kind_value(kind)
+    if k == TWO_LINK:
+        def impl(kind, n, P, po, mc, mco, tr, to, qd, qdo, v, vo, out, oo, S=1):
+            two_link_Cv(P, po, tr, to, qd, qdo, v, vo, out, oo, S)
+    elif k == NDOF:
+        def impl(kind, n, P, po, mc, mco, tr, to, qd, qdo, v, vo, out, oo, S=1):
+            ndof_Cv(n, P, po, mc, mco, tr, to, qd, qdo, v, vo, out, oo, tr, _scratch(n, to, S), S)
     else:
-        ndof_Cv(n, tr, _expand(n, P, po, mc, mco, tr, to, S), mc, mco, tr, to, qd, qdo, v, vo, out, oo, tr,
-                _scratch(n, to, S), S)
+        def impl(kind, n, P, po, mc, mco, tr, to, qd, qdo, v, vo, out, oo, S=1):
+            ndof_Cv(n, tr, _expand(n, P, po, mc, mco, tr, to, S), mc, mco, tr, to, qd, qdo, v, vo, out, oo, tr,
+                    _scratch(n, to, S), S)
+    return impl
 
 
-@njit(nrt=False)
+@by_kind
 def rigid_C(kind, n, P, po, mc, mco, tr, to, qd, qdo, C, co, S=1):
     """C(q, q') of robot ``kind`` (Property 2: M' - 2C skew-symmetric)."""
-    if kind == TWO_LINK:
-        two_link_C(P, po, tr, to, qd, qdo, C, co, S)
-    elif kind == NDOF:
-        ndof_C(n, P, po, mc, mco, tr, to, qd, qdo, C, co, tr, _scratch(n, to, S), S)
+    k = kind_value(kind)
+    if k == TWO_LINK:
+        def impl(kind, n, P, po, mc, mco, tr, to, qd, qdo, C, co, S=1):
+            two_link_C(P, po, tr, to, qd, qdo, C, co, S)
+    elif k == NDOF:
+        def impl(kind, n, P, po, mc, mco, tr, to, qd, qdo, C, co, S=1):
+            ndof_C(n, P, po, mc, mco, tr, to, qd, qdo, C, co, tr, _scratch(n, to, S), S)
     else:
-        ndof_C(n, tr, _expand(n, P, po, mc, mco, tr, to, S), mc, mco, tr, to, qd, qdo, C, co, tr,
-               _scratch(n, to, S), S)
+        def impl(kind, n, P, po, mc, mco, tr, to, qd, qdo, C, co, S=1):
+            ndof_C(n, tr, _expand(n, P, po, mc, mco, tr, to, S), mc, mco, tr, to, qd, qdo, C, co, tr,
+                   _scratch(n, to, S), S)
+    return impl
 
 
-@njit(nrt=False)
+@by_kind
 def rigid_G(kind, n, P, po, mc, mco, tr, to, out, oo, S=1):
     """G(q) of robot ``kind``."""
-    if kind == TWO_LINK:
-        two_link_G(P, po, mc, mco, tr, to, out, oo, S)
-    elif kind == NDOF:
-        ndof_G(n, P, po, mc, mco, tr, to, out, oo, tr, _scratch(n, to, S), S)
+    k = kind_value(kind)
+    if k == TWO_LINK:
+        def impl(kind, n, P, po, mc, mco, tr, to, out, oo, S=1):
+            two_link_G(P, po, mc, mco, tr, to, out, oo, S)
+    elif k == NDOF:
+        def impl(kind, n, P, po, mc, mco, tr, to, out, oo, S=1):
+            ndof_G(n, P, po, mc, mco, tr, to, out, oo, tr, _scratch(n, to, S), S)
     else:
-        ndof_G(n, tr, _expand(n, P, po, mc, mco, tr, to, S), mc, mco, tr, to, out, oo, tr, _scratch(n, to, S), S)
+        def impl(kind, n, P, po, mc, mco, tr, to, out, oo, S=1):
+            ndof_G(n, tr, _expand(n, P, po, mc, mco, tr, to, S), mc, mco, tr, to, out, oo, tr, _scratch(n, to, S), S)
+    return impl
 
 
-@njit(nrt=False)
+@by_kind
 def rigid_Y(kind, n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S=1):
     """Regressor Y(q, q', beta, alpha) of robot ``kind`` (Property 3, eq. (31))."""
-    if kind == TWO_LINK:
-        two_link_Y(mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S)
-    elif kind == NDOF:
-        ndof_Y(n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, tr, _scratch(n, to, S), S)
+    k = kind_value(kind)
+    if k == TWO_LINK:
+        def impl(kind, n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S=1):
+            two_link_Y(mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S)
+    elif k == NDOF:
+        def impl(kind, n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S=1):
+            ndof_Y(n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, tr, _scratch(n, to, S), S)
     else:
-        base_Y(n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S)
+        def impl(kind, n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S=1):
+            base_Y(n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S)
+    return impl
 
 
-@njit(nrt=False)
+@by_kind
 def rigid_id(kind, n, P, po, mc, mco, tr, to, qd, qdo, qdd, qddo, out, oo, S=1):
     """Inverse dynamics M(q) q'' + C(q, q') q' + G(q) of an n-DOF ``kind`` (recursive Newton-Euler); the
     trig block at tr[to:] computed for q.  (The two-link baselines use their closed-form jet instead.)"""
-    if kind == NDOF:
-        ndof_id(n, P, po, mc, mco, tr, to, qd, qdo, qdd, qddo, out, oo, tr, _scratch(n, to, S), S)
-    elif kind == NDOF_BASE:
-        ndof_id(n, tr, _expand(n, P, po, mc, mco, tr, to, S), mc, mco, tr, to, qd, qdo, qdd, qddo, out, oo, tr,
-                _scratch(n, to, S), S)
+    k = kind_value(kind)
+    if k == NDOF:
+        def impl(kind, n, P, po, mc, mco, tr, to, qd, qdo, qdd, qddo, out, oo, S=1):
+            ndof_id(n, P, po, mc, mco, tr, to, qd, qdo, qdd, qddo, out, oo, tr, _scratch(n, to, S), S)
+    elif k == NDOF_BASE:
+        def impl(kind, n, P, po, mc, mco, tr, to, qd, qdo, qdd, qddo, out, oo, S=1):
+            ndof_id(n, tr, _expand(n, P, po, mc, mco, tr, to, S), mc, mco, tr, to, qd, qdo, qdd, qddo, out, oo, tr,
+                    _scratch(n, to, S), S)
+    else:
+        raise TypingError("rigid_id: the two-link arm has its closed-form jet (controllers/_baseline.py)")
+    return impl
 
 
-@njit(nrt=False)
+@by_kind
 def rigid_potential(kind, n, P, po, mc, mco, q, qo, tr, to):
     """Gravity potential of robot ``kind`` (G = dU/dq); tr: a trig block of trig_size(kind, n) entries."""
-    if kind == TWO_LINK:
-        return two_link_potential(P, po, mc, mco, q, qo)
-    rigid_trig(kind, n, mc, mco, q, qo, tr, to)
-    if kind == NDOF:
-        return ndof_potential(n, P, po, mc, mco, tr, to, tr, _scratch(n, to, 1))
-    return ndof_potential(n, tr, _expand(n, P, po, mc, mco, tr, to, 1), mc, mco, tr, to, tr, _scratch(n, to, 1))
+    k = kind_value(kind)
+    if k == TWO_LINK:
+        def impl(kind, n, P, po, mc, mco, q, qo, tr, to):
+            return two_link_potential(P, po, mc, mco, q, qo)
+    elif k == NDOF:
+        def impl(kind, n, P, po, mc, mco, q, qo, tr, to):
+            ndof_trig(n, mc, mco, q, qo, tr, to)
+            return ndof_potential(n, P, po, mc, mco, tr, to, tr, _scratch(n, to, 1))
+    else:
+        def impl(kind, n, P, po, mc, mco, q, qo, tr, to):
+            ndof_trig(n, mc, mco, q, qo, tr, to)
+            return ndof_potential(n, tr, _expand(n, P, po, mc, mco, tr, to, 1), mc, mco, tr, to, tr,
+                                  _scratch(n, to, 1))
+    return impl
 
 
 #: robot kinds the kernels know
