@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..scenarios.schema import ScenarioError, build, packaged, packaged_data, read_toml, set_path
+from ..scenarios.schema import ScenarioError, all_packaged, build, packaged, packaged_data, read_toml, set_path
 from ..simulation.limits import check_points
 
 def controllers() -> list[str]:
@@ -92,9 +92,9 @@ def _base_data(base, rel: Path | None):
         p = rel / p
     if p.is_file():
         return read_toml(p, "sweep.base"), p.parent
-    if base in packaged():
+    if base in all_packaged():
         return packaged_data(base), None
-    raise ScenarioError(f"sweep.base: no such scenario {base!r} (packaged: {', '.join(packaged())})")
+    raise ScenarioError(f"sweep.base: no such scenario {base!r} (packaged: {', '.join(all_packaged())})")
 
 
 def _keys(k: str) -> list[str]:
@@ -133,7 +133,7 @@ def load_sweep(path) -> SweepSpec:
     """Read a sweep file; a plain scenario file is accepted as a base with no axes."""
     p = Path(path)
     if not p.is_file():
-        if str(path) in packaged():
+        if str(path) in all_packaged():
             return SweepSpec(packaged_data(str(path)), None, name=str(path))
         raise ScenarioError(f"sweep: no such file {str(path)!r}")
     d = read_toml(p, "sweep")
