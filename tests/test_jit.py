@@ -47,10 +47,12 @@ def test_python_and_engine_share_one_law_specialisation():
     if hasattr(law_kernel, "signatures"):
         # single-run signatures (stride S = 1; the batch's lanes compile their own, S = W): exactly one,
         # no second, generic compile
-        single = [s for s in law_kernel.signatures if str(s[9]) == "Literal[int](1)"]
+        # (other tests of the same session compile the law for other robots: kind and n tell them apart)
+        single = [s for s in law_kernel.signatures if str(s[9]) == "Literal[int](1)"
+                  and str(s[11]) == "Literal[int](0)" and str(s[12]) == "Literal[int](2)"]
         assert len(single) == 1, law_kernel.signatures
         single = [s for s in closed_loop_kernel.signatures if str(s[15]) == "Literal[int](1)"
-                  and str(s[17]) == f"Literal[int]({int(lp[0])})"]
+                  and str(s[17]) == f"Literal[int]({int(lp[0])})" and str(s[18]) == "Literal[int](0)"]
         assert len(single) == 1, closed_loop_kernel.signatures
 
 
