@@ -115,8 +115,9 @@ def call_kernel(fn, *args, extra: int = 0):
 
 def call_with_kind(fn, kind, *args):
     """Call the compiled kernel ``fn(kind, *args)`` from Python with the robot kind compiled in,
-    as the engine's kernels call it (the rigid-body kernels of models/rigid.py)."""
-    return call_literal(fn, (kind, *args), (0,))
+    as the engine's kernels call it (the rigid-body dispatchers of models/rigid.py, through their
+    compiled ``entry``)."""
+    return call_literal(getattr(fn, "entry", fn), (kind, *args), (0,))
 
 
 def call_literal(fn, args, literal):

@@ -20,8 +20,10 @@ the full or the base inertial parameters.
 from __future__ import annotations
 
 import functools
+import inspect
 import math
 
+import numba
 import numpy as np
 from numba.core import types
 from numba.core.errors import TypingError
@@ -196,6 +198,12 @@ def by_kind(select):
 
     functools.update_wrapper(dispatch, select)
     overload(dispatch, prefer_literal=True, jit_options=dict(forceinline=True))(select)
+    # the entry from Python (_jit.call_with_kind): compiled with the kind and S literal, so that the kernels it
+    # reaches get the engines' own signatures and a robot's kernels compile once for Python and the engines
+    sig = inspect.signature(select)
+    ns = {"dispatch": dispatch}
+    exec(f"def entry{sig}:\n    return dispatch({', '.join(sig.parameters)})\n", ns)   # the same signature
+    dispatch.entry = numba.njit(ns["entry"]) if not numba.config.DISABLE_JIT else dispatch
     return dispatch
 
 

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._jit import call_literal
 from .ndof import (ndof_C, ndof_Cv, ndof_CvG, ndof_G, ndof_id, ndof_M, ndof_mc_size, ndof_Mv_CvG, ndof_trig,
                    ndof_trig_size, ndof_work_size, ndof_Y)
 
@@ -144,7 +145,7 @@ class ArmModel:
         mc = self.mc()
         tr = np.zeros(ndof_trig_size(n))
         wk = np.zeros(ndof_work_size(n))
-        ndof_trig(n, mc, 0, _v(q, n), 0, tr, 0)
+        _call(ndof_trig, n, mc, 0, _v(q, n), 0, tr, 0)
         return mc, tr, wk
 
     def _P(self, P):
@@ -157,7 +158,7 @@ class ArmModel:
         n = self.n
         mc, tr, wk = self._setup(q)
         out = np.zeros(n * n)
-        ndof_M(n, self._P(P), 0, mc, 0, tr, 0, out, 0, wk, 0)
+        _call(ndof_M, n, self._P(P), 0, mc, 0, tr, 0, out, 0, wk, 0)
         return out.reshape(n, n)
 
     def Cv(self, q, qd, v, P=None) -> np.ndarray:
@@ -165,7 +166,7 @@ class ArmModel:
         n = self.n
         mc, tr, wk = self._setup(q)
         out = np.zeros(n)
-        ndof_Cv(n, self._P(P), 0, mc, 0, tr, 0, _v(qd, n), 0, _v(v, n), 0, out, 0, wk, 0)
+        _call(ndof_Cv, n, self._P(P), 0, mc, 0, tr, 0, _v(qd, n), 0, _v(v, n), 0, out, 0, wk, 0)
         return out
 
     def CvG(self, q, qd, v, P=None) -> np.ndarray:
@@ -173,21 +174,21 @@ class ArmModel:
         n = self.n
         mc, tr, wk = self._setup(q)
         out = np.zeros(n)
-        ndof_CvG(n, self._P(P), 0, mc, 0, tr, 0, _v(qd, n), 0, _v(v, n), 0, out, 0, wk, 0)
+        _call(ndof_CvG, n, self._P(P), 0, mc, 0, tr, 0, _v(qd, n), 0, _v(v, n), 0, out, 0, wk, 0)
         return out
 
     def C(self, q, qd, P=None) -> np.ndarray:
         n = self.n
         mc, tr, wk = self._setup(q)
         out = np.zeros(n * n)
-        ndof_C(n, self._P(P), 0, mc, 0, tr, 0, _v(qd, n), 0, out, 0, wk, 0)
+        _call(ndof_C, n, self._P(P), 0, mc, 0, tr, 0, _v(qd, n), 0, out, 0, wk, 0)
         return out.reshape(n, n)
 
     def G(self, q, P=None) -> np.ndarray:
         n = self.n
         mc, tr, wk = self._setup(q)
         out = np.zeros(n)
-        ndof_G(n, self._P(P), 0, mc, 0, tr, 0, out, 0, wk, 0)
+        _call(ndof_G, n, self._P(P), 0, mc, 0, tr, 0, out, 0, wk, 0)
         return out
 
     def inverse_dynamics(self, q, qd, qdd, P=None) -> np.ndarray:
@@ -195,7 +196,7 @@ class ArmModel:
         n = self.n
         mc, tr, wk = self._setup(q)
         out = np.zeros(n)
-        ndof_id(n, self._P(P), 0, mc, 0, tr, 0, _v(qd, n), 0, _v(qdd, n), 0, out, 0, wk, 0)
+        _call(ndof_id, n, self._P(P), 0, mc, 0, tr, 0, _v(qd, n), 0, _v(qdd, n), 0, out, 0, wk, 0)
         return out
 
     def slotine_li(self, q, qd, beta, alpha, P=None) -> np.ndarray:
@@ -203,7 +204,7 @@ class ArmModel:
         n = self.n
         mc, tr, wk = self._setup(q)
         out = np.zeros(n)
-        ndof_Mv_CvG(n, self._P(P), 0, mc, 0, tr, 0, _v(qd, n), 0, _v(beta, n), 0, _v(alpha, n), 0,
+        _call(ndof_Mv_CvG, n, self._P(P), 0, mc, 0, tr, 0, _v(qd, n), 0, _v(beta, n), 0, _v(alpha, n), 0,
                     out, 0, wk, 0)
         return out
 
@@ -212,7 +213,7 @@ class ArmModel:
         n = self.n
         mc, tr, wk = self._setup(q)
         out = np.zeros(n * 10 * n)
-        ndof_Y(n, mc, 0, tr, 0, _v(qd, n), 0, _v(beta, n), 0, _v(alpha, n), 0, out, 0, wk, 0)
+        _call(ndof_Y, n, mc, 0, tr, 0, _v(qd, n), 0, _v(beta, n), 0, _v(alpha, n), 0, out, 0, wk, 0)
         return out.reshape(n, 10 * n)
 
     # ---- construction -------------------------------------------------------------------------
@@ -254,6 +255,12 @@ class ArmModel:
         return cls(name or str(model.name), n, tuple(names[1:]), tuple(parents), tuple(rots), tuple(trans),
                    tuple(axes), tuple(pi), g, lim(model.lowerPositionLimit), lim(model.upperPositionLimit),
                    lim(model.velocityLimit), lim(model.effortLimit))
+
+
+def _call(fn, *args):
+    """A kernel from Python with the stride S = 1 compiled in, as the engines compile it (one specialisation
+    serves both, so a new robot's kernels compile once)."""
+    return call_literal(fn, args, ())
 
 
 def _v(x, n) -> np.ndarray:
