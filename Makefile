@@ -16,7 +16,7 @@ paper: $(VENV)/.installed
 	$(VENV)/bin/flexjoint paper --out results/paper
 
 test: $(VENV)/.installed
-	$(PY) -m pytest
+	$(PY) -m pytest -n auto --maxprocesses 4
 
 bench: $(VENV)/.installed
 	$(PY) -m pip install --quiet -e ".[bench]"

@@ -626,14 +626,18 @@ def ndof_report(quick=True, repeat=3, say=print, robot="panda"):
              "the 8-lane engine is slower per member than scalar runs would be, unlike the two-link loop's (why is "
              "not investigated here); no runs-per-second target was set.")
     ph = phases[robot]
-    L.append(f"- **(j)** The cold start is compilation.  In the Panda's process: imports {ph[0]:.1f} s, URDF and "
-             f"rest state {ph[1]:.1f} s (the rigid-body kernels for n = 7), the controller's reset {ph[2]:.1f} s "
-             f"(the law compiled for Python's entry point), `simulate` {ph[3]:.1f} s (the RK4 loop with plant and "
-             "law inlined, compiled again for n = 7).  The warm process loads all of it from the cache.  "
+    L.append(f"- **(j)** The cold start is compilation.  In the Panda's process: imports {ph[0]:.1f} s, URDF, base "
+             f"parameters and rest state {ph[1]:.1f} s (the rigid-body kernels, compiled with the engines' own "
+             f"signatures, so the run reuses them), the controller's reset {ph[2]:.1f} s (the law kernel, with every "
+             f"n-DOF kernel it calls; the engine reuses this one compilation), `simulate` {ph[3]:.1f} s (the plant, "
+             "the closed loop and the RK4 loop, each specialised for this robot's kind and dimensions).  The warm "
+             "process loads all of it from the cache.  "
              + ("The target is met." if max(cold.values()) < 15 else
-                f"The target is missed by {max(cold.values()) / 15:.1f} x: the law is compiled twice (its reset "
-                "and the RK4 loop), and every kernel is specialised for the literal n, so each new robot size "
-                "compiles afresh.  A fix belongs to the engine (src/flexjoint), not to these benchmarks."))
+                f"The target is missed by {max(cold.values()) / 15:.1f} x.  The time is numba's per-function work "
+                "(about 70 functions compiled, 0.1-0.3 s each for the small ones: typing, lowering, machine code "
+                "and the cache), not LLVM's inlining: compiling the n-DOF kernels as calls instead of inlined "
+                "bodies changed nothing measurable.  Each new robot size compiles the engine afresh, because the "
+                "engines take the dimensions as constants (what makes the right-hand side fast)."))
     L.append("")
     figs = dict(ours_rhs=ours_rhs, step=step, pin=pin_ns, pin_py=pin_py, pin_cpp=pin_cpp, pin_cpp_min=pin_cpp_min, loop=loop,
                 batch=(bw, bi, bd, bw5, bi5, bd5), cold=cold, phases=phases, warm=warm)
