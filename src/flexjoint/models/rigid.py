@@ -20,10 +20,8 @@ the full or the base inertial parameters.
 from __future__ import annotations
 
 import functools
-import inspect
 import math
 
-import numba
 import numpy as np
 from numba.core import types
 from numba.core.errors import TypingError
@@ -198,12 +196,6 @@ def by_kind(select):
 
     functools.update_wrapper(dispatch, select)
     overload(dispatch, prefer_literal=True, jit_options=dict(forceinline=True))(select)
-    # the entry from Python (_jit.call_with_kind): compiled with the kind and S literal, so that the kernels it
-    # reaches get the engines' own signatures and a robot's kernels compile once for Python and the engines
-    sig = inspect.signature(select)
-    ns = {"dispatch": dispatch}
-    exec(f"def entry{sig}:\n    return dispatch({', '.join(sig.parameters)})\n", ns)   # the same signature
-    dispatch.entry = numba.njit(ns["entry"]) if not numba.config.DISABLE_JIT else dispatch
     return dispatch
 
 
@@ -335,6 +327,55 @@ def rigid_potential(kind, n, P, po, mc, mco, q, qo, tr, to):
             return ndof_potential(n, tr, _expand(n, P, po, mc, mco, tr, to, 1), mc, mco, tr, to, tr,
                                   _scratch(n, to, 1))
     return impl
+
+
+# ---- compiled entries from Python (_jit.call_with_kind): the kind and S literal, so that the kernels they
+# reach get the engines' own signatures and a robot's kernels compile once for Python and the engines;
+# cached like every kernel (written out: numba caches only functions defined in a file)
+@njit(nrt=False)
+def _entry_trig(kind, n, mc, mco, q, qo, tr, to, S=1):
+    rigid_trig(kind, n, mc, mco, q, qo, tr, to, S)
+
+
+@njit(nrt=False)
+def _entry_M(kind, n, P, po, mc, mco, tr, to, M, mo, S=1):
+    rigid_M(kind, n, P, po, mc, mco, tr, to, M, mo, S)
+
+
+@njit(nrt=False)
+def _entry_Cv(kind, n, P, po, mc, mco, tr, to, qd, qdo, v, vo, out, oo, S=1):
+    rigid_Cv(kind, n, P, po, mc, mco, tr, to, qd, qdo, v, vo, out, oo, S)
+
+
+@njit(nrt=False)
+def _entry_C(kind, n, P, po, mc, mco, tr, to, qd, qdo, C, co, S=1):
+    rigid_C(kind, n, P, po, mc, mco, tr, to, qd, qdo, C, co, S)
+
+
+@njit(nrt=False)
+def _entry_G(kind, n, P, po, mc, mco, tr, to, out, oo, S=1):
+    rigid_G(kind, n, P, po, mc, mco, tr, to, out, oo, S)
+
+
+@njit(nrt=False)
+def _entry_Y(kind, n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S=1):
+    rigid_Y(kind, n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S)
+
+
+@njit(nrt=False)
+def _entry_id(kind, n, P, po, mc, mco, tr, to, qd, qdo, qdd, qddo, out, oo, S=1):
+    rigid_id(kind, n, P, po, mc, mco, tr, to, qd, qdo, qdd, qddo, out, oo, S)
+
+
+@njit(nrt=False)
+def _entry_potential(kind, n, P, po, mc, mco, q, qo, tr, to):
+    return rigid_potential(kind, n, P, po, mc, mco, q, qo, tr, to)
+
+
+for _d, _e in ((rigid_trig, _entry_trig), (rigid_M, _entry_M), (rigid_Cv, _entry_Cv), (rigid_C, _entry_C),
+               (rigid_G, _entry_G), (rigid_Y, _entry_Y), (rigid_id, _entry_id),
+               (rigid_potential, _entry_potential)):
+    _d.entry = _e
 
 
 #: robot kinds the kernels know
