@@ -478,7 +478,7 @@ COLD_PHASES = ("imports", "URDF and rest state (rigid-body kernels)", "controlle
                "simulate (the RK4 loop, plant and law inlined)")
 
 
-def cold_start_s(robot="panda", cold=True):
+def cold_start_s(robot="panda", cold=True, after_paper=False):
     """(wall s, phases) of a fresh ``python -c`` that loads ``robot`` and runs 0.1 s of RA-OFTC (simulate,
     dt = 1e-4), with an empty NUMBA_CACHE_DIR (a temporary folder) when ``cold``; phases: COLD_PHASES (s, as
     the process measured them; the wall time adds the interpreter's start)."""
@@ -496,6 +496,9 @@ def cold_start_s(robot="panda", cold=True):
         env = dict(os.environ)
         if cold:
             env["NUMBA_CACHE_DIR"] = d
+        if after_paper:                  # a new robot on an installed flexjoint: the cache holds the paper's run
+            subprocess.run([sys.executable, "-m", "flexjoint.cli.main", "paper", "--out", os.path.join(d, "paper")],
+                           check=True, env=env, capture_output=True, text=True)
         t = time.perf_counter()
         p = subprocess.run([sys.executable, "-c", code], check=True, env=env, capture_output=True, text=True)
         wall = time.perf_counter() - t
@@ -533,6 +536,7 @@ def ndof_report(quick=True, repeat=3, say=print, robot="panda"):
         runs = sorted((cold_start_s(r) for _ in range(nc)), key=lambda x: x[0])
         cold[r], phases[r] = runs[len(runs) // 2]
     warm = statistics.median([cold_start_s(robot, cold=False)[0] for _ in range(3)])
+    after = {r: cold_start_s(r, after_paper=True)[0] for r in (robot, "three-link")}
 
     ratio_rhs = ours_rhs[1] / pin_cpp
     speed = loop["pin_wall"] / loop["ours_wall"]
@@ -580,6 +584,9 @@ def ndof_report(quick=True, repeat=3, say=print, robot="panda"):
              f"0.1 s of RA-OFTC (`simulate`, dt = 1e-4){'' if nc == 1 else f', median of {nc}'} | {cold[robot]:.1f} s "
              f"(warm cache: {warm:.1f} s) |")
     L.append(f"| (j) cold start, 3-link arm | the same for the packaged 3-link planar arm | {cold['three-link']:.1f} s |")
+    L.append(f"| (j) new robot, flexjoint installed | the same, the numba cache holding what `flexjoint paper` "
+             f"compiled (the robot-independent kernels): Panda / 3-link | {after[robot]:.1f} s / "
+             f"{after['three-link']:.1f} s |")
     L.append("")
     L.append(f"Accuracy: max |q - q_ref| over the run's own output times against ours at dt = 1e-5 (cubic spline; "
              "RK4's own error there is about 1e-14 rad).  The two implementations agree: their right-hand sides "
@@ -601,8 +608,12 @@ def ndof_report(quick=True, repeat=3, say=print, robot="panda"):
              f"{'yes' if speed >= 5 and loop['ours_err'] <= loop['pin_err'] else 'no'} |")
     L.append(f"| (i) batch runs per second, 7-DOF | {nb / bw:.1f} runs/s of 1 s at dt = {loop['dt']:g}, "
              f"{nb / bw5:.1f} at dt = 5e-4 | (no number set) |")
-    L.append(f"| (j) cold start for a new robot < 15 s | Panda {cold[robot]:.1f} s, 3-link {cold['three-link']:.1f} s | "
-             f"{'yes' if cold[robot] < 15 else 'no'} / {'yes' if cold['three-link'] < 15 else 'no'} |")
+    L.append(f"| (j) cold start for a new robot < 15 s, empty cache | Panda {cold[robot]:.1f} s, 3-link "
+             f"{cold['three-link']:.1f} s | {'yes' if cold[robot] < 15 else 'no'} / "
+             f"{'yes' if cold['three-link'] < 15 else 'no'} |")
+    L.append(f"| (j) cold start for a new robot < 15 s, flexjoint installed | Panda {after[robot]:.1f} s, 3-link "
+             f"{after['three-link']:.1f} s | {'yes' if after[robot] < 15 else 'no'} / "
+             f"{'yes' if after['three-link'] < 15 else 'no'} |")
     L.append("")
     pin_step_ms = 3.0 / max(loop["pin_steps"], 1) * 1e3
     L.append("Where the time goes (n-DOF):\n")
@@ -632,15 +643,19 @@ def ndof_report(quick=True, repeat=3, say=print, robot="panda"):
              f"n-DOF kernel it calls; the engine reuses this one compilation), `simulate` {ph[3]:.1f} s (the plant, "
              "the closed loop and the RK4 loop, each specialised for this robot's kind and dimensions).  The warm "
              "process loads all of it from the cache.  "
-             + ("The target is met." if max(cold.values()) < 15 else
-                f"The target is missed by {max(cold.values()) / 15:.1f} x.  The time is numba's per-function work "
+             + f"A new robot on an installed flexjoint (the cache already holding the robot-independent kernels "
+               f"that `flexjoint paper` compiled) takes {after[robot]:.1f} s (Panda) and {after['three-link']:.1f} s "
+               "(3-link).  "
+             + ("The target is met with an empty cache too." if max(cold.values()) < 15 else
+                f"With an empty cache the target is missed by {max(cold.values()) / 15:.1f} x.  The time is numba's "
+                "per-function work "
                 "(about 70 functions compiled, 0.1-0.3 s each for the small ones: typing, lowering, machine code "
                 "and the cache), not LLVM's inlining: compiling the n-DOF kernels as calls instead of inlined "
                 "bodies changed nothing measurable.  Each new robot size compiles the engine afresh, because the "
                 "engines take the dimensions as constants (what makes the right-hand side fast)."))
     L.append("")
     figs = dict(ours_rhs=ours_rhs, step=step, pin=pin_ns, pin_py=pin_py, pin_cpp=pin_cpp, pin_cpp_min=pin_cpp_min, loop=loop,
-                batch=(bw, bi, bd, bw5, bi5, bd5), cold=cold, phases=phases, warm=warm)
+                batch=(bw, bi, bd, bw5, bi5, bd5), cold=cold, phases=phases, warm=warm, after=after)
     return L, figs
 
 

@@ -113,12 +113,12 @@ class ArmModel:
                         self.axes, pi, self.gravity, self.lower, self.upper, self.velocity_limit,
                         self.effort_limit)
 
-    def rigid_model(self, J, base: bool = False, name: str | None = None):
+    def rigid_model(self, J, base: bool = True, name: str | None = None):
         """The RigidModel of this arm that the plant, the laws and the engines take (models/rigid.py).
 
-        ``J``: the motor inertias (1 or n entries, kg m^2): a URDF has none.  ``base``: adapt and simulate with
-        the r base parameters pi_b = K pi (models/base_params.py; kind NDOF_BASE) instead of the full 10 n
-        (kind NDOF); both give the same M, C and G.
+        ``J``: the motor inertias (1 or n entries, kg m^2): a URDF has none.  ``base`` (default, as in scenarios:
+        docs/fidelity.md, 'Robots from URDF'): adapt and simulate with the r base parameters pi_b = K pi
+        (models/base_params.py; kind NDOF_BASE); False: the full 10 n (kind NDOF).  Both give the same M, C, G.
         """
         from .rigid import NDOF, NDOF_BASE
         from .two_link import RigidModel
