@@ -55,7 +55,12 @@ def njit(fn=None, *, inline: bool | None = None, parallel: bool = False, nrt: bo
     ``ir_inline=True``: numba's IR-level inlining, for the few small building blocks that the
     law kernels share (controllers/adaptive.py): typed at each call site, they keep the robot
     kind as a literal, and LLVM vectorises the batch lanes through them (as a call of their own,
-    typed once for an int kind, they stopped the lane loop's vectorisation).
+    typed once for an int kind, they stopped the lane loop's vectorisation).  Also for helpers
+    with one or two call sites (the laws' offsets, errors, sliding variable and fast torque, the
+    measurement, the record, the reference kinds): a function compiled on its own costs numba
+    0.1-0.3 s of fixed work on a cold cache, an inlined one far less; this took a cold
+    ``flexjoint paper`` from 10.8-11.3 s to 9.4 s, with bit-identical results.  (A helper with
+    many call sites is cheaper compiled once: the inlined IR is retyped at every site.)
     """
     if fn is None:
         return lambda f: njit(f, inline=inline, parallel=parallel, nrt=nrt, ir_inline=ir_inline)

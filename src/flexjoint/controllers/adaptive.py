@@ -313,14 +313,14 @@ class AdaptiveSpec:
 # ---------------------------------------------------------------------------------------------------------
 # Compiled building blocks (entry k of every array at offset + k S: lanes, flexjoint/_layout.py)
 # ---------------------------------------------------------------------------------------------------------
-@njit(nrt=False)
+@njit(nrt=False, ir_inline=True)
 def state_offsets(n, npar, l, xco, dxo, S):
     """Offsets of y1, y2, P_hat, d_hat in xc (state at row xco) and of the derivative's first row (dxo)."""
     y1 = l + xco * S
     return y1, y1 + n * S, y1 + 2 * n * S, y1 + (2 * n + npar) * S, l + dxo * S
 
 
-@njit(nrt=False)
+@njit(nrt=False, ir_inline=True)
 def signal_offsets(n, l, so, S):
     """Offsets of the ten signals (s, eta, h0, u_s, u_f, v1, v2, e, Z, Phi) from row so."""
     sb = l + so * S
@@ -328,7 +328,7 @@ def signal_offsets(n, l, so, S):
             sb + 7 * n * S, sb + 8 * n * S, sb + 9 * n * S)
 
 
-@njit(nrt=False)
+@njit(nrt=False, ir_inline=True)
 def errors(n, lp, ll, w, wl, sig, S_e, S_Z, S):
     """e = q_d - q and Z = K (theta - q), eq. (3), from the measurement."""
     mq = wl.meas
@@ -339,7 +339,7 @@ def errors(n, lp, ll, w, wl, sig, S_e, S_Z, S):
         sig[S_Z + i * S] = lp[ll.K + i * S] * (w[mth + i * S] - w[mq + i * S])           # eq. (3)
 
 
-@njit(nrt=False)
+@njit(nrt=False, ir_inline=True)
 def sliding(n, lp, ll, w, wl, sig, S_s, S_e, dh, xc, S):
     """q', q_r', q_r'' and s from e and the e' estimate in w[wl.de:], eqs. (28)-(30); f of (23).
 
@@ -389,7 +389,7 @@ def elastic_error(kind, n, lp, ll, xc, Ph, w, wl, sig, S_us, S_h0, S_eta, S_Z, S
         sig[S_eta + i * S] = sig[S_h0 + i * S] - sig[S_Z + i * S]               # eq. (14)
 
 
-@njit(nrt=False)
+@njit(nrt=False, ir_inline=True)
 def fast_torque(n, lp, ll, w, wl, sig, S_uf, S_us, S_eta, S):
     """u_f of eq. (40) (constant gains, section 6, as (69); or computed from k_p, k_v and M_hat(q)), and
     u = u_s + u_f, eqs. (12), (16).  eta' is read from w[wl.deta:]."""

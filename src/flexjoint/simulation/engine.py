@@ -26,7 +26,7 @@ STATUS_OK = 0
 STATUS_DIVERGED = 1
 
 
-@njit(nrt=False)
+@njit(nrt=False, ir_inline=True)
 def load_measurement(full_state, n, x, w, wl, l=0, S=1):
     """What the law may read: q, theta always; q', theta' only for a full-state law (else NaN).
 
@@ -71,7 +71,7 @@ def closed_loop_kernel(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, in
     plant_kernel(pp, x, dx, do, w, l, S_, code_, kind_, n_, n_par_, n_mc_, law_writes_trig(law_))
 
 
-@njit(nrt=False)
+@njit(nrt=False, ir_inline=True)
 def _record(r, t, x, sig, w, wl, T_out, X_out, U_out, S_out, TAU_out, QD_out):
     """Row r of the outputs.  Each output records as many leading entries as it has columns: the batch
     engine keeps only q, u and q_d (X_out with n columns, S_out and TAU_out with none)."""

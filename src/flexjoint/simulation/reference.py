@@ -31,7 +31,7 @@ def reference_eval(rp, t, out, oo):
         _spline(rp, t, out, oo)
 
 
-@njit(nrt=False)
+@njit(nrt=False, ir_inline=True)
 def _sines(rp, t, out, oo):
     """rp = [0, n, m | amp (n m) | omega (n m) | phase (n m) | offset (n)]."""
     n = int(rp[1])
@@ -58,7 +58,7 @@ def _sines(rp, t, out, oo):
         out[oo + 2 * n + i] = a2
 
 
-@njit(nrt=False)
+@njit(nrt=False, ir_inline=True)
 def _quintic(rp, t, out, oo):
     """rp = [1, n, t0, t1 | q0 (n) | q1 (n)]: rest-to-rest minimum-jerk move, held outside [t0, t1]."""
     n = int(rp[1])
@@ -79,7 +79,7 @@ def _quintic(rp, t, out, oo):
         out[oo + 2 * n + i] = dq * s2
 
 
-@njit(nrt=False)
+@njit(nrt=False, ir_inline=True)
 def _spline(rp, t, out, oo):
     """rp = [2, n, nk | knots (nk) | coefficients ((nk - 1) x 4 x n)]: q = sum_p c_p (t - t_k)^p.
 
