@@ -650,7 +650,7 @@ def _arm_case(arm_name):
                 PULSE=pulse, spec_of=arm_spec_of)
 
 
-@pytest.fixture(scope="module", params=["three-link", "panda"])
+@pytest.fixture(scope="module")
 def arm(request):
     """Swap this module's case (plant, reference, disturbance, dimensions, gains) for an arm's, so that the
     checks above run on it unchanged; the two-link case is restored afterwards."""
@@ -668,12 +668,14 @@ ARM_CHECKS = {"shapes": check_shapes, "output_feedback": check_output_feedback,
               "derivative": check_derivative_reproduces_engine, "closed_loop_is_plant": check_closed_loop_is_the_plant}
 
 
-@pytest.mark.parametrize("name", NAMES)
+#: (arm, law) cases: the 3-link arm runs every law, the Panda those of PANDA_LAWS (cold compiles)
+ARM_CASES = [("three-link", n) for n in NAMES] + [("panda", n) for n in NAMES if n in PANDA_LAWS]
+
+
+@pytest.mark.parametrize("arm,name", ARM_CASES, indirect=["arm"])
 def test_arm_conformance(arm, name):
     """Every check of sections 1, 2, 4 and 5 on the arm; section 6's batch check (at T = 0.3 s) for the laws
     of PANDA_LAWS (the lanes' parallel kernel is the slowest compile: about 20 s per law and arm)."""
-    if arm == "panda" and name not in PANDA_LAWS:
-        pytest.skip(f"the Panda runs {', '.join(PANDA_LAWS)} (cold compiles; the 3-link arm runs every law)")
     for what, check in ARM_CHECKS.items():
         check(name)
     a = engine_run(name)

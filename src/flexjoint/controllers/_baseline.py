@@ -40,6 +40,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numba.extending import register_jitable
 
 from .._jit import njit
 from .._kinds import rigid_size
@@ -85,6 +86,20 @@ def baseline_code(lp) -> int:
     for k in range(N_OPTIONS):
         c |= (int(lp[6 + k]) & 15) << (8 + 4 * k)
     return c
+
+
+@register_jitable
+def reference_filter_state_size(n: int, n_par: int) -> int:
+    """The state of a law whose only state is the reference filter: z3, z4 (n each)."""
+    return 2 * n
+
+
+def packed_size_for(n_gains: int):
+    """Entries of a packed baseline law with ``n_gains`` gain blocks (the layout of :func:`baseline_layout`)."""
+    @register_jitable
+    def packed_size(n: int, n_par: int, n_mc: int) -> int:
+        return HEADER + n_mc + n_par + (2 + n_gains) * n
+    return packed_size
 
 
 def no_initial_state(lp, xc, w, wl):
@@ -255,14 +270,21 @@ def _ndof_jet(kind, n, lp, Po, mco, x, qo, d1o, d2o, d3o, d4o, out, t0o, t1o, t2
     the current point's q, q', q'' and tau."""
     pt = tb + rigid_size(kind, n) * S
     sc = 1.0                                    # the trajectory's rate: max |q^(k)|^(1/k)
+    moving = False                              # at rest (G(q) alone, as pd-gravity asks): tau' = tau'' = 0
     for i in range(n):
-        sc = max(sc, abs(x[d1o + i * S]), math.sqrt(abs(x[d2o + i * S])), abs(x[d3o + i * S]) ** (1.0 / 3.0),
-                 math.sqrt(math.sqrt(abs(x[d4o + i * S]))))
+        a1 = abs(x[d1o + i * S])
+        a2 = abs(x[d2o + i * S])
+        a3 = abs(x[d3o + i * S])
+        a4 = abs(x[d4o + i * S])
+        moving = moving or a1 != 0.0 or a2 != 0.0 or a3 != 0.0 or a4 != 0.0
+        sc = max(sc, a1, math.sqrt(a2), a3 ** (1.0 / 3.0), math.sqrt(math.sqrt(a4)))
     h = JET_STEP / sc
     for i in range(n):
         out[t1o + i * S] = 0.0
         out[t2o + i * S] = 0.0
     for k in range(-2, 3):
+        if k != 0 and not moving:
+            continue                            # one inverse dynamics instead of five
         s = k * h
         for i in range(n):
             a0 = x[qo + i * S]

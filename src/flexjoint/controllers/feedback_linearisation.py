@@ -33,8 +33,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from numba.extending import register_jitable
-
 from .._jit import njit
 from .._layout import work_layout
 from .._linalg import solve_spd
@@ -68,15 +66,8 @@ class FeedbackLinearisation(bl.BaselineSpec):
     is_simulation_only = False
 
 
-@register_jitable
-def state_size(n: int, n_par: int) -> int:
-    """z3, z4 of the reference filter."""
-    return 2 * n
-
-
-@register_jitable
-def packed_size(n: int, n_par: int, n_mc: int) -> int:
-    return 10 + n_mc + n_par + (2 + N_GAINS) * n
+state_size = bl.reference_filter_state_size      # z3, z4 of the reference filter
+packed_size = bl.packed_size_for(N_GAINS)
 
 
 @njit(nrt=False)

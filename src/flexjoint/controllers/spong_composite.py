@@ -66,9 +66,7 @@ def state_size(n: int, n_par: int) -> int:
     return 0
 
 
-@register_jitable
-def packed_size(n: int, n_par: int, n_mc: int) -> int:
-    return 10 + n_mc + n_par + (2 + N_GAINS) * n
+packed_size = bl.packed_size_for(N_GAINS)
 
 
 @njit(nrt=False)

@@ -27,6 +27,7 @@ names it; joints named in ``locked`` are first removed by
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -113,6 +114,12 @@ class ArmModel:
                         self.axes, pi, self.gravity, self.lower, self.upper, self.velocity_limit,
                         self.effort_limit)
 
+    @cached_property
+    def base_parameters(self):
+        """The base-parameter reduction of this arm (models/base_params.py), computed once per ArmModel."""
+        from .base_params import base_parameters
+        return base_parameters(self)
+
     def rigid_model(self, J, base: bool = True, name: str | None = None):
         """The RigidModel of this arm that the plant, the laws and the engines take (models/rigid.py).
 
@@ -131,8 +138,7 @@ class ArmModel:
         mc = self.mc()
         if not base:
             return RigidModel(NDOF, n, tuple(self.pi), tuple(mc), tuple(Jv), name or self.name)
-        from .base_params import base_parameters
-        bp = base_parameters(self)
+        bp = self.base_parameters
         mcb = np.concatenate([mc, [bp.rank], np.asarray(bp.columns, float)])
         return RigidModel(NDOF_BASE, n, tuple(float(v) for v in bp.reduce(self.pi)), tuple(mcb), tuple(Jv),
                           name or f"{self.name} (base parameters)")

@@ -573,7 +573,7 @@ class _Robot:
     base: bool
 
     def rigid(self, arm):
-        return _rigid_model(arm, self.J, self.base)
+        return arm.rigid_model(self.J, base=self.base)   # its base parameters are cached on the arm
 
 
 @functools.lru_cache(maxsize=32)
@@ -588,9 +588,6 @@ def _packaged_arm(name: str, gravity: float):
     return SCENARIO_ROBOTS[name](gravity=gravity)
 
 
-@functools.lru_cache(maxsize=64)
-def _rigid_model(arm, J: tuple, base: bool):
-    return arm.rigid_model(J, base=base)       # the base parameters' QR is the slow part: cached per arm
 
 
 def _urdf_robot(pm, base_dir) -> _Robot:
