@@ -87,25 +87,45 @@ def test_lanes_with_shared_inputs_and_a_padded_group_equal_runs_one_by_one(ref, 
                 assert out.table.loc[i, key] == v, (i, key)
 
 
-def test_the_lane_loop_is_vectorised(plant, ref):
+_VECTORISED = """
+import numba
+from numba import types
+from flexjoint import RAOFTC
+from flexjoint._layout import law_code
+from flexjoint.scenarios.paper import PaperScenario
+from flexjoint.simulation import lanes
+plant = PaperScenario().plant()
+pp = plant.kernel()
+lp = RAOFTC().kernel(plant)
+kind, n, n_par, n_mc = (int(v) for v in pp[:4])
+sig = (types.float64, types.float64[::1], types.int64, types.float64[::1], types.float64[:, ::1],
+       *(types.literal(v) for v in (lanes.LANES, law_code(lp, pp), int(lp[0]), kind, n, n_par, n_mc)))
+fresh = numba.njit(_nrt=False, error_model="numpy")(lanes.lanes_rhs.py_func)
+fresh.compile(sig)
+ir = fresh.inspect_llvm(sig)
+body = ir[ir.index("define"):]
+print("VECTORISED" if " x double>" in body[:body.index(chr(10) + "}" + chr(10))] else "SCALAR")
+"""
+
+
+def test_the_lane_loop_is_vectorised(tmp_path):
     """LLVM turns lanes_rhs's loop over the lanes (the whole closed loop) into vector code.  A change that
     stops it (a rolled inner loop, a run-time offset, a masked store) leaves the batch 4 times slower with
-    the same results, so it is checked here, on the optimised IR of a fresh compilation."""
-    numba = pytest.importorskip("numba")
-    from numba import types
+    the same results, so it is checked here, on the optimised IR of a fresh compilation.
 
-    from flexjoint._layout import law_code
-    from flexjoint.simulation import lanes
-    if not hasattr(lanes.lanes_rhs, "py_func"):
+    Whether LLVM vectorises also depends on its cost model for the CPU: for AMD Zen 3 (znver3) it keeps
+    the same loop scalar.  So on x86-64 the check compiles for one fixed AVX2 target, Intel Haswell (code
+    that every AVX2 machine runs), in a process of its own with an empty cache; elsewhere for the host."""
+    import os
+    import platform
+    import subprocess
+    import sys
+    pytest.importorskip("numba")
+    if os.environ.get("NUMBA_DISABLE_JIT") == "1":
         pytest.skip("NUMBA_DISABLE_JIT=1")
-    pp = plant.kernel()
-    lp = RAOFTC().kernel(plant)
-    code = law_code(lp, pp)
-    kind, n, n_par, n_mc = (int(v) for v in pp[:4])
-    sig = (types.float64, types.float64[::1], types.int64, types.float64[::1], types.float64[:, ::1],
-           *(types.literal(v) for v in (lanes.LANES, code, int(lp[0]), kind, n, n_par, n_mc)))
-    fresh = numba.njit(_nrt=False, error_model="numpy")(lanes.lanes_rhs.py_func)
-    fresh.compile(sig)
-    ir = fresh.inspect_llvm(sig)
-    body = ir[ir.index("define"):]
-    assert " x double>" in body[:body.index("\n}\n")], "the lane loop of lanes_rhs is no longer vectorised"
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    if platform.machine().lower() in ("x86_64", "amd64"):
+        env.update(NUMBA_CPU_NAME="haswell", NUMBA_CPU_FEATURES="")
+    out = subprocess.run([sys.executable, "-c", _VECTORISED], env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split()[-1] == "VECTORISED", "the lane loop of lanes_rhs is no longer vectorised"

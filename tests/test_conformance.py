@@ -727,7 +727,15 @@ def test_arm_disable_jit_equals_compiled(tmp_path):
         for name, spec in specs.items():
             r = simulate(case["PLANT"], spec, case["REF"], case["PULSE"], T=T_NOJIT, dt=DT)
             jit = np.concatenate([r.x[-1], r.u[-1], r.x[len(r.t) // 2], r.u[len(r.t) // 2]])
-            np.testing.assert_allclose(f[name], jit, rtol=1e-12, atol=1e-12, err_msg=name)
+            # The laws that differentiate the inverse dynamics numerically on trees (controllers/_baseline.py,
+            # five points at h = 2e-3) amplify a rounding difference in tau by about 5 eps / h^2 = 3e-10 of
+            # |tau|; Python's libm and the compiled code may round differently (measured on AMD Zen 3: 3e-11).
+            rtol = 1e-9 if name in JET_LAWS else 1e-12
+            np.testing.assert_allclose(f[name], jit, rtol=rtol, atol=1e-12, err_msg=name)
+
+
+#: the laws that take tau' and tau'' of the inverse dynamics (the n-DOF jet's finite differences)
+JET_LAWS = ("feedback-linearisation", "pd-gravity")
 
 
 # ---------------------------------------------------------------------------------------------------------

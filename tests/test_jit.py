@@ -11,7 +11,7 @@ from flexjoint._jit import call_with_dims, njit
 from flexjoint._layout import work_layout
 from flexjoint.controllers.raoftc import raoftc_kernel as law_kernel
 from flexjoint.scenarios.paper import PaperScenario
-from flexjoint.simulation.engine import closed_loop_kernel, closed_loop_rhs, initial_controller_state
+from flexjoint.simulation.engine import closed_loop_kernel, closed_loop_rhs, initial_controller_state, rk4_core
 
 
 @njit(nrt=False)
@@ -51,9 +51,46 @@ def test_python_and_engine_share_one_law_specialisation():
         single = [s for s in law_kernel.signatures if str(s[9]) == "Literal[int](1)"
                   and str(s[11]) == "Literal[int](0)" and str(s[12]) == "Literal[int](2)"]
         assert len(single) == 1, law_kernel.signatures
-        single = [s for s in closed_loop_kernel.signatures if str(s[15]) == "Literal[int](1)"
-                  and str(s[17]) == f"Literal[int]({int(lp[0])})" and str(s[18]) == "Literal[int](0)"]
-        assert len(single) == 1, closed_loop_kernel.signatures
+        # the right-hand side from Python is the engine's own rk4_core (one compiled function for runs,
+        # Jacobians and this): one signature for the paper's law and robot, and the closed loop is inlined
+        # into it, never compiled on its own
+        single = [s for s in rk4_core.signatures if str(s[20]) == f"Literal[int]({int(lp[0])})"
+                  and str(s[21]) == "Literal[int](0)" and str(s[22]) == "Literal[int](2)"]
+        assert len(single) == 1, rk4_core.signatures
+        assert closed_loop_kernel.signatures == []
+
+
+def test_closed_loop_rhs_is_the_derivative_a_run_integrates():
+    """closed_loop_rhs (a zero-length step of rk4_core) is the run's own right-hand side: one classical RK4
+    step assembled in numpy from four of its evaluations equals simulate's one step bit for bit, and its
+    signals are the run's first recorded row."""
+    from flexjoint import simulate
+    sc = PaperScenario()
+    plant, ref, dist = sc.plant(), sc.reference(), sc.disturbance()
+    spec = RAOFTC()
+    pp, lp, rp = plant.kernel(), spec.kernel(plant), ref.kernel()
+    wl = work_layout(0, 2, 5, 1)
+    xp = plant.rest_state(np.array([0.1, -0.2]))
+    x = np.concatenate([xp, initial_controller_state(pp, lp, rp, xp)])
+    _, levels, dp = dist.kernel(3.0)
+    w = np.zeros(wl.size)
+    sig = np.zeros(40)
+    h = 1e-3
+
+    def f(t, xs, s=None):
+        out = np.zeros_like(xs)
+        closed_loop_rhs(t, xs, 0, pp, lp, rp, levels, dp, out, 0, np.zeros(40) if s is None else s, 0, w, wl)
+        return out
+    k1 = f(0.0, x, sig)
+    k2 = f(0.5 * h, x + (0.5 * h) * k1)
+    k3 = f(0.5 * h, x + (0.5 * h) * k2)
+    k4 = f(h, x + h * k3)
+    x1 = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    r = simulate(plant, spec, ref, dist, T=h, dt=h, x0=x)
+    assert np.array_equal(r.x[-1], x1)
+    assert np.any(k1 != 0.0)
+    names = list(r.signals)
+    assert np.array_equal(sig[:len(names) * 2], np.concatenate([r.signals[k][0] for k in names]))
 
 
 _BACKGROUND = textwrap.dedent("""

@@ -61,6 +61,16 @@ def njit(fn=None, *, inline: bool | None = None, parallel: bool = False, nrt: bo
     0.1-0.3 s of fixed work on a cold cache, an inlined one far less; this took a cold
     ``flexjoint paper`` from 10.8-11.3 s to 9.4 s, with bit-identical results.  (A helper with
     many call sites is cheaper compiled once: the inlined IR is retyped at every site.)
+
+    Why a cold start pays for every *level* of compiled functions: numba gives each compiled
+    function its own LLVM module with everything it calls linked in, and optimises and generates
+    machine code for all of it (a cached function is self-contained).  A callee's code is therefore
+    compiled again at every level above it.  The closed loop of the Panda was compiled four times
+    over (the law, the overload that dispatched to it, the closed loop, the RK4 loop).  Now the law
+    is called directly (controllers/registry.py::law_call), the closed loop, the plant, h0 and the
+    base regressor are IR-inlined into their one caller per engine, and Python's right-hand side is
+    the engine itself (simulation/engine.py::rhs_evaluator): a cold start of the Panda took 42 s
+    before and 24-26 s after, back to back on one (slow) machine (docs/performance-notes.md).
     """
     if fn is None:
         return lambda f: njit(f, inline=inline, parallel=parallel, nrt=nrt, ir_inline=ir_inline)

@@ -28,6 +28,8 @@ from numba import types
 from numba.core.errors import TypingError
 from numba.extending import overload
 
+from .._jit import njit
+
 
 @dataclass(frozen=True)
 class Law:
@@ -145,9 +147,18 @@ def _literal(law_):
     raise TypingError("the law id must be a literal int (pass it through _jit.call_with_law)")
 
 
+def law_kernel(law_):
+    """The compiled kernel of the law with registry id ``law_``.  In compiled code law_ is a literal int and
+    the lookup is resolved when the caller compiles: the value is the kernel itself, called directly."""
+    return _BY_ID[int(law_)].kernel
+
+
+@njit(nrt=False, ir_inline=True)
 def law_call(law_, lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind_, n_, n_par_, n_mc_):
-    """The law's kernel (plain Python without the JIT)."""
-    return _BY_ID[int(law_)].kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind_, n_, n_par_, n_mc_)
+    """The law's kernel.  Compiled, the call goes straight to the kernel of law_ (a literal int): no function
+    of its own is compiled in between (an overload's implementation would be one, and each compiled function
+    generates machine code for everything it calls: for the Panda that cost 3.5 s of a cold start)."""
+    law_kernel(law_)(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind_, n_, n_par_, n_mc_)
 
 
 def law_state_size(law_, n, n_par):
@@ -166,12 +177,12 @@ def law_writes_trig(law_):
     return _BY_ID[int(law_)].writes_trig
 
 
-@overload(law_call, prefer_literal=True, inline="always")
-def _ov_call(law_, lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind_, n_, n_par_, n_mc_):
+@overload(law_kernel, prefer_literal=True)
+def _ov_kernel(law_):
     k = _literal(law_).kernel
 
-    def impl(law_, lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind_, n_, n_par_, n_mc_):
-        k(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind_, n_, n_par_, n_mc_)
+    def impl(law_):
+        return k                 # the kernel as a value (numba's Dispatcher type): its call compiles as a direct one
     return impl
 
 

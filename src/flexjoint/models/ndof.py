@@ -347,7 +347,12 @@ def ndof_M(n, P, po, mc, mco, tr, to, M, mo, wk, wo, S=1):
 @njit(nrt=False)
 def _forward(n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, grav, acc, same, wk, wo, S):
     """(E1)-(E2): v_i, w_i, a_i of every body -> the v, w, a blocks of wk.
-    grav: a_0 = -g (else 0); acc: alpha in (E2) (else 0); same: beta is q' (w = v)."""
+    grav: a_0 = -g (else 0); acc: alpha in (E2) (else 0); same: beta is q' (w = v).
+
+    The kernels below pass the three switches as ``bool(0)`` / ``bool(1)``, not ``False`` / ``True``:
+    numba types a literal True as a type of its own, and compiled this recursion (and :func:`_rnea`) once
+    per combination of switches, about 1 s each on a cold cache.  As plain bools they compile once, and
+    LLVM still folds the constants where the recursion is inlined (the same machine code)."""
     V = wo
     W = wo + 6 * n * S
     A = wo + 12 * n * S
@@ -510,25 +515,25 @@ def _backward(n, mc, mco, tr, to, out, oo, wk, F, S):
 @njit(nrt=False)
 def ndof_Cv(n, P, po, mc, mco, tr, to, qd, qdo, v, vo, out, oo, wk, wo, S=1):
     """C(q, q') v, the Christoffel-consistent Coriolis matrix times v ((E1)-(E5) without gravity)."""
-    _rnea(n, P, po, mc, mco, tr, to, qd, qdo, v, vo, v, vo, False, False, False, out, oo, wk, wo, S)
+    _rnea(n, P, po, mc, mco, tr, to, qd, qdo, v, vo, v, vo, bool(0), bool(0), bool(0), out, oo, wk, wo, S)
 
 
 @njit(nrt=False)
 def ndof_CvG(n, P, po, mc, mco, tr, to, qd, qdo, v, vo, out, oo, wk, wo, S=1):
     """C(q, q') v + G(q) ((E1)-(E5) with alpha = 0)."""
-    _rnea(n, P, po, mc, mco, tr, to, qd, qdo, v, vo, v, vo, True, False, False, out, oo, wk, wo, S)
+    _rnea(n, P, po, mc, mco, tr, to, qd, qdo, v, vo, v, vo, bool(1), bool(0), bool(0), out, oo, wk, wo, S)
 
 
 @njit(nrt=False)
 def ndof_Mv_CvG(n, P, po, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, out, oo, wk, wo, S=1):
     """M(q) alpha + C(q, q') beta + G(q), the Slotine-Li form of (E1)-(E5) (equal to Y pi)."""
-    _rnea(n, P, po, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, True, True, False, out, oo, wk, wo, S)
+    _rnea(n, P, po, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, bool(1), bool(1), bool(0), out, oo, wk, wo, S)
 
 
 @njit(nrt=False)
 def ndof_id(n, P, po, mc, mco, tr, to, qd, qdo, qdd, qddo, out, oo, wk, wo, S=1):
     """Inverse dynamics tau = M(q) q'' + C(q, q') q' + G(q) (recursive Newton-Euler, beta = q')."""
-    _rnea(n, P, po, mc, mco, tr, to, qd, qdo, qd, qdo, qdd, qddo, True, True, True, out, oo, wk, wo, S)
+    _rnea(n, P, po, mc, mco, tr, to, qd, qdo, qd, qdo, qdd, qddo, bool(1), bool(1), bool(1), out, oo, wk, wo, S)
 
 
 @njit(nrt=False)
@@ -581,7 +586,7 @@ def ndof_C(n, P, po, mc, mco, tr, to, qd, qdo, C, co, wk, wo, S=1):
 def ndof_Y(n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, wk, wo, S=1):
     """Regressor Y(q, q', beta, alpha) (row-major n x 10 n at Y[yo:]) with
     Y pi = M(q) alpha + C(q, q') beta + G(q), by (E1)-(E3) and (Y0)-(Y4)."""
-    _forward(n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, True, True, False, wk, wo, S)
+    _forward(n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, bool(1), bool(1), bool(0), wk, wo, S)
     V = wo
     W = wo + 6 * n * S
     A = wo + 12 * n * S

@@ -158,7 +158,7 @@ def plant_rhs(pp, x, dx, do, w, wl):
     call_kernel(plant_kernel, pp, x, dx, do, w, 0, 1, 0, int(pp[0]), wl.n, wl.n_par, wl.n_mc)
 
 
-@njit(nrt=False)
+@njit(nrt=False, ir_inline=True)   # one call site per engine: inlined (flexjoint/_jit.py)
 def plant_kernel(pp, x, dx, do, w, l, S_, code_, kind_, n_, n_par_, n_mc_, trig_in_law=False):
     """Right-hand side of eqs. (1)-(3) with w = -tau_d (22); writes dx[do:do + 4n].
 

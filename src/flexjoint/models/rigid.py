@@ -160,7 +160,7 @@ def _expand(n, P, po, mc, mco, tr, to, S):
     return e
 
 
-@njit(nrt=False)
+@njit(nrt=False, ir_inline=True)   # one call site per engine: inlined (flexjoint/_jit.py)
 def base_Y(n, mc, mco, tr, to, qd, qdo, beta, bo, alpha, ao, Y, yo, S=1):
     """Y_b = Y[:, base columns] of (B1) (row-major n x r at Y[yo:])."""
     yf = to + (57 * n + 6 * n * n) * S

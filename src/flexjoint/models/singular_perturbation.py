@@ -11,7 +11,7 @@ from .._jit import njit
 from .._linalg import solve_spd
 
 
-@njit(nrt=False)
+@njit(nrt=False, ir_inline=True)   # one call site per engine: inlined (flexjoint/_jit.py)
 def h0_kernel(n, w, Mo, MJo, J, Jo, us, uso, CqG, co, out, oo, w1o, w2o, Lo, S=1):
     """Desired elastic torque on the slow manifold, eq. (13) with mu = 0 (docs/fidelity.md, 'Singular perturbation split').
 

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .._jit import call_kernel, njit, py
+from .._jit import literal_entry, njit, py
 from .._rk4 import rk4_stage_state, rk4_update
 from .._layout import CODE_FULL_STATE, CODE_GIVEN, work_layout
 from ..controllers.laws import law_initial_state
@@ -40,18 +40,52 @@ def load_measurement(full_state, n, x, w, wl, l=0, S=1):
 
 
 def closed_loop_rhs(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, wl):
-    """d/dt of (plant state, controller state) at time t on disturbance segment ``seg`` -> dx[do:].
+    """d/dt of (plant state, controller state) at time t on disturbance segment ``seg`` -> dx[do:], and the
+    law's signals -> sig[so:].  For many evaluations of one closed loop, :func:`rhs_evaluator`."""
+    rhs_evaluator(pp, lp, rp, levels, dp, seg, w, wl, np.size(x))(t, x, dx, do, sig, so)
 
-    From Python: :func:`closed_loop_kernel` compiled for the dimensions of ``wl``.
+
+def rhs_evaluator(pp, lp, rp, levels, dp, seg, w, wl, nx):
+    """f(t, x, dx, do=0, sig=None, so=0): the closed loop's right-hand side at (t, x) -> dx[do:do + nx] (and
+    the law's signals -> sig[so:]), with the arrays allocated and the compiled entry looked up once.
+
+    It is evaluated by :func:`rk4_core` itself, the engine that every run compiles, so that no second
+    compiled function holds the whole closed loop (each one generates machine code for all it calls: for
+    the Panda a separate right-hand side cost a cold start 5-6 s).  The run is one step of length zero from
+    (t, x) on a one-segment copy of segment ``seg`` (``levels[seg]``), with blowup = -1, so that its first
+    update is refused and the engine returns after that step's stages.  The first stage is f(t, x), at
+    kk[:nx], with exactly the arithmetic of a run's; its signals are recorded in row 0; the work array w
+    holds what the last stage left there.
     """
-    call_kernel(closed_loop_kernel, float(t), x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, True,
-                0, 1, 0, int(lp[0]), int(pp[0]), wl.n, wl.n_par, wl.n_mc, extra=1)
+    n = wl.n
+    nsig = len(law_of(lp).signals) * n
+    bounds = np.zeros(2)
+    xr, xt, kk, sg = np.zeros(nx), np.empty(nx), np.empty(4 * nx), np.empty(nsig)
+    T_out, X_out, U_out, S_out, TAU_out, QD_out = allocate_outputs(2, nx, n, nsig // max(n, 1))
+    args = (np.ascontiguousarray(pp, dtype=float)[None, :], lp, rp, bounds, _ONE_STEP,
+            np.ascontiguousarray(np.asarray(levels, float)[seg:seg + 1]), np.ascontiguousarray(dp, dtype=float),
+            xr, 1, -1.0, T_out, X_out, U_out, S_out, TAU_out, QD_out, w, xt, kk, sg, *law_dims(pp, lp))
+    entry = literal_entry(rk4_core, args, tuple(range(len(args) - 5, len(args))))
+
+    def f(t, x, dx, do=0, sig=None, so=0):
+        bounds[0] = bounds[1] = t
+        xr[:] = x
+        entry(*args)
+        dx[do:do + nx] = kk[:nx]
+        if sig is not None:
+            sig[so:so + nsig] = S_out[0]
+    return f
 
 
-@njit(nrt=False)
+_ONE_STEP = np.ones(1, dtype=np.int64)
+
+
+@njit(nrt=False, ir_inline=True)
 def closed_loop_kernel(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, inputs,
                        l, S_, code_, law_, kind_, n_, n_par_, n_mc_):
-    """:func:`closed_loop_rhs` for the literal law id law_ and dimensions (kind_, n_, n_par_, n_mc_).
+    """The closed loop's right-hand side (:func:`closed_loop_rhs`) for the literal law id law_ and dimensions
+    (kind_, n_, n_par_, n_mc_), inlined into the engines that call it (rk4_core, the batch lanes): a
+    function of its own would generate the machine code of the whole closed loop once more on a cold start.
 
     ``inputs`` False reuses the reference and disturbance already in w (RK4's
     third stage is at the same time as its second; the lanes evaluate them

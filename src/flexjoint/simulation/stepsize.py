@@ -26,10 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._jit import literal_entry, py
+from .._jit import py
 from .._layout import work_layout
-from ..controllers.registry import law_of
-from .engine import closed_loop_kernel, initial_controller_state
+from .engine import initial_controller_state, rhs_evaluator
 
 
 def rk4_amplification(z):
@@ -82,25 +81,19 @@ def closed_loop_jacobian(plant, controller, reference, disturbance=None, x0=None
     x = np.concatenate([xp0, initial_controller_state(pp, lp, rp, xp0, t)])
     wl = py(work_layout)(int(pp[0]), n, int(lp[4]), int(lp[5]))
     w = np.zeros(wl.size)
-    sig = np.zeros(len(law_of(lp).signals) * n)
     nx = x.size
     J = np.zeros((nx, nx))
     f_p = np.zeros(nx)
     f_m = np.zeros(nx)
-    # the compiled right-hand side's entry, looked up once (engine.closed_loop_rhs types its arguments per call)
+    rhs = rhs_evaluator(pp, lp, rp, levels, dp, 0, w, wl, nx)
     xt = x.copy()
-    args = [float(t), xt, 0, pp, lp, rp, levels, dp, f_p, 0, sig, 0, w, True, 0, 1, 0, int(lp[0]), int(pp[0]),
-            wl.n, wl.n_par, wl.n_mc]
-    rhs = literal_entry(closed_loop_kernel, tuple(args), tuple(range(len(args) - 7, len(args))))
     for j in range(nx):
         h = 1e-6 * max(1.0, abs(x[j]))
         xt[:] = x
         xt[j] += h
-        args[8] = f_p
-        rhs(*args)
+        rhs(t, xt, f_p)
         xt[j] = x[j] - h
-        args[8] = f_m
-        rhs(*args)
+        rhs(t, xt, f_m)
         J[:, j] = (f_p - f_m) / (2 * h)
     return J, x
 

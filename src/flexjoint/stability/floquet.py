@@ -129,8 +129,7 @@ def frozen_time_eigenvalues(plant, controller, reference, disturbance=None, *, T
     """Eigenvalues of the closed-loop Jacobian at instants of a run (a heuristic, not a proof)."""
     from .._jit import py
     from .._layout import work_layout
-    from ..controllers.registry import law_of
-    from ..simulation.engine import closed_loop_rhs
+    from ..simulation.engine import rhs_evaluator
     from ..simulation.simulate import simulate
     r = simulate(plant, controller, reference, disturbance, T=T, dt=dt)
     times = np.linspace(0.0, T, 7) if times is None else np.asarray(times, float)
@@ -139,7 +138,6 @@ def frozen_time_eigenvalues(plant, controller, reference, disturbance=None, *, T
     _, levels, dp = (disturbance or Disturbance(n=plant.n)).kernel(T)
     wl = py(work_layout)(plant.rigid.kind, plant.n, int(lp[4]), int(lp[5]))
     w = np.zeros(wl.size)
-    sig = np.zeros(len(law_of(lp).signals) * plant.n)
     out = []
     for t in times:
         k = int(np.argmin(np.abs(r.t - t)))
@@ -147,13 +145,14 @@ def frozen_time_eigenvalues(plant, controller, reference, disturbance=None, *, T
         nx = x.size
         J = np.zeros((nx, nx))
         fp, fm = np.zeros(nx), np.zeros(nx)
+        rhs = rhs_evaluator(pp, lp, rp, levels, dp, 0, w, wl, nx)
         for j in range(nx):
             h = 1e-6 * max(1.0, abs(x[j]))
             xp, xm = x.copy(), x.copy()
             xp[j] += h
             xm[j] -= h
-            closed_loop_rhs(r.t[k], xp, 0, pp, lp, rp, levels, dp, fp, 0, sig, 0, w, wl)
-            closed_loop_rhs(r.t[k], xm, 0, pp, lp, rp, levels, dp, fm, 0, sig, 0, w, wl)
+            rhs(r.t[k], xp, fp)
+            rhs(r.t[k], xm, fm)
             J[:, j] = (fp - fm) / (2 * h)
         out.append((float(r.t[k]), np.linalg.eigvals(J)))
     return out
