@@ -5,6 +5,7 @@ import sys
 import textwrap
 
 import numpy as np
+import pytest
 
 from flexjoint import RAOFTC
 from flexjoint._jit import call_with_dims, njit
@@ -109,3 +110,32 @@ def test_compile_in_background_fills_the_cache(tmp_path):
     out = subprocess.run([sys.executable, "-c", _BACKGROUND], env=env, capture_output=True, text=True, timeout=180)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["False", "0", "True"]
+
+
+_NDOF_HELPER = textwrap.dedent("""
+    from flexjoint._jit import is_cached
+    from flexjoint.models import urdf
+    from flexjoint.models.ndof import ndof_M
+    from flexjoint.models.robots import three_link_arm
+    before = is_cached(ndof_M)
+    three_link_arm()                       # a URDF robot on a cold cache starts the helper
+    p = urdf._HELPER[0]
+    p.wait(timeout=400)
+    three_link_arm()                       # once per process
+    print(before, p.returncode, is_cached(ndof_M), len(urdf._HELPER), ndof_M.signatures == [])
+""")
+
+
+def test_a_urdf_robot_on_a_cold_cache_compiles_the_ndof_kernels_beside(tmp_path):
+    """Loading a URDF robot with an empty cache starts one helper process that compiles the n-DOF kernels
+    every run needs (models/plant.py::compile_ndof_kernels) into the shared cache, while this process goes
+    on; this process compiled none of them itself."""
+    pytest.importorskip("pinocchio")
+    if (os.cpu_count() or 1) < 2:
+        pytest.skip("one core: no helper (it would only compete)")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    env.pop("NUMBA_DISABLE_JIT", None)
+    env.pop("FLEXJOINT_COMPILE_HELPER", None)
+    out = subprocess.run([sys.executable, "-c", _NDOF_HELPER], env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.split() == ["False", "0", "True", "1", "True"]

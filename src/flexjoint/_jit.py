@@ -194,6 +194,10 @@ def is_cached(fn) -> bool:
     return any(Path(CACHE_DIR).rglob(f"{mod}.{py.__qualname__}-*.nbi"))
 
 
+#: set in a compile helper's environment (and by a user who wants none: FLEXJOINT_COMPILE_HELPER=0)
+HELPER_ENV = "FLEXJOINT_COMPILE_HELPER"
+
+
 def compile_in_background(target: str, min_cores: int = 2):
     """Start a helper process that runs ``target`` ('package.module:function'), which compiles
     kernels into the shared cache, while this process goes on compiling others.
@@ -210,9 +214,12 @@ def compile_in_background(target: str, min_cores: int = 2):
     import sys
     if (os.cpu_count() or 1) < min_cores or numba.config.DISABLE_JIT:
         return None
+    if os.environ.get(HELPER_ENV):                   # a helper starts no helper of its own
+        return None
     mod, func = target.split(":")
     # the helper inherits the environment, so it computes the same cache folder (CACHE_DIR)
     proc = subprocess.Popen([sys.executable, "-c", f"import {mod} as m; m.{func}()"],
+                            env=dict(os.environ, **{HELPER_ENV: "1"}),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     atexit.register(lambda: proc.poll() is None and proc.kill())
     return proc

@@ -153,6 +153,27 @@ class FlexibleJointPlant:
         return plant_energy(self.kernel(), x)
 
 
+def compile_ndof_kernels() -> None:
+    """Compile (into numba's cache) the kernels that every n-DOF robot's run needs before its own engine: the
+    reference and the disturbance, then the plant's M, C q', G, trig block and Cholesky solve (models/ndof.py,
+    _linalg.py).  Run in a helper process (flexjoint._jit.compile_in_background) when a URDF robot is loaded
+    on a cold cache, while the main process compiles the base parameters and the rest state; the main process
+    loads what is ready and compiles the rest itself, with the same result either way.  The n-DOF kernels take
+    n at run time, so the packaged 3-link arm's compilation serves every robot."""
+    from ..simulation.disturbance import Disturbance, disturbance_eval
+    from ..simulation.reference import SumOfSines, reference_eval
+    from .robots import three_link_arm
+    n = 3
+    ref = SumOfSines([[0.1]] * n, [[1.0]] * n, [[0.0]] * n, [0.0] * n)
+    w = np.zeros(64)
+    reference_eval(ref.kernel(), 0.0, w, 0)
+    _, levels, dp = Disturbance(n=n).kernel(1.0)
+    disturbance_eval(levels, 0, dp, 0.0, w, 0)
+    plant = FlexibleJointPlant(three_link_arm().rigid_model((0.1,) * n, base=False), K=1e4)
+    x = np.zeros(plant.state_size)
+    plant_rhs(plant.kernel(), x, np.zeros_like(x), 0, np.zeros(plant._wl.size), plant._wl)
+
+
 def plant_rhs(pp, x, dx, do, w, wl):
     """Right-hand side of eqs. (1)-(3) and (22) -> dx[do:do + 4n], from Python (see :func:`plant_kernel`)."""
     call_kernel(plant_kernel, pp, x, dx, do, w, 0, 1, 0, int(pp[0]), wl.n, wl.n_par, wl.n_mc)

@@ -258,9 +258,25 @@ class ArmModel:
         def lim(x):
             return tuple(float(v) for v in np.asarray(x).ravel())
 
-        return cls(name or str(model.name), n, tuple(names[1:]), tuple(parents), tuple(rots), tuple(trans),
-                   tuple(axes), tuple(pi), g, lim(model.lowerPositionLimit), lim(model.upperPositionLimit),
-                   lim(model.velocityLimit), lim(model.effortLimit))
+        arm = cls(name or str(model.name), n, tuple(names[1:]), tuple(parents), tuple(rots), tuple(trans),
+                  tuple(axes), tuple(pi), g, lim(model.lowerPositionLimit), lim(model.upperPositionLimit),
+                  lim(model.velocityLimit), lim(model.effortLimit))
+        _compile_beside()
+        return arm
+
+
+_HELPER = []       # [the helper's Popen or None] once this process has looked at the cache (once is enough)
+
+
+def _compile_beside():
+    """On a cold numba cache, compile the n-DOF kernels that every run needs in a helper process, on a second
+    core, while this one goes on (models/plant.py::compile_ndof_kernels; docs/performance-notes.md, 'Cold
+    start').  Once per process; none with FLEXJOINT_COMPILE_HELPER=0, on one core, or without the JIT."""
+    import os
+    from .._jit import HELPER_ENV, compile_in_background, is_cached
+    if _HELPER or os.environ.get(HELPER_ENV) == "0":
+        return
+    _HELPER.append(None if is_cached(ndof_M) else compile_in_background("flexjoint.models.plant:compile_ndof_kernels"))
 
 
 def _call(fn, *args):
