@@ -82,3 +82,15 @@ def test_absurd_gain_makes_the_default_step_unstable_and_is_refused(ref, dist):
     plant = FlexibleJointPlant(two_link(), K=1e4)
     with pytest.raises(ValueError, match=r"simulation.dt: 0.0001 s is beyond RK4's stability boundary"):
         simulate(plant, RAOFTC(Ks=1e9), ref, dist, T=0.1, dt=1e-4)
+
+
+def test_frozen_time_eigenvalues_at_the_start_are_those_of_the_step_size_check(ref, dist):
+    """stability.floquet.frozen_time_eigenvalues at t = 0 linearises the run's first state, which is the
+    state (rest, controller reset) that the step-size check linearises: the two spectra agree."""
+    from flexjoint.stability.floquet import frozen_time_eigenvalues
+    plant = FlexibleJointPlant(two_link(), K=1e4)
+    spec = RAOFTC()
+    (t0, lam), *_ = frozen_time_eigenvalues(plant, spec, ref, dist, T=0.05, dt=1e-4, times=[0.0, 0.05])
+    J, _ = closed_loop_jacobian(plant, spec, ref, dist)
+    assert t0 == 0.0
+    np.testing.assert_allclose(np.sort_complex(lam), np.sort_complex(np.linalg.eigvals(J)), rtol=1e-9, atol=1e-6)

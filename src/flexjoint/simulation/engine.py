@@ -58,10 +58,11 @@ def rhs_evaluator(pp, lp, rp, levels, dp, seg, w, wl, nx):
     holds what the last stage left there.
     """
     n = wl.n
-    nsig = len(law_of(lp).signals) * n
+    n_signals = len(law_of(lp).signals)
+    nsig = n_signals * n
     bounds = np.zeros(2)
     xr, xt, kk, sg = np.zeros(nx), np.empty(nx), np.empty(4 * nx), np.empty(nsig)
-    T_out, X_out, U_out, S_out, TAU_out, QD_out = allocate_outputs(2, nx, n, nsig // max(n, 1))
+    T_out, X_out, U_out, S_out, TAU_out, QD_out = allocate_outputs(2, nx, n, n_signals)
     args = (np.ascontiguousarray(pp, dtype=float)[None, :], lp, rp, bounds, _ONE_STEP,
             np.ascontiguousarray(np.asarray(levels, float)[seg:seg + 1]), np.ascontiguousarray(dp, dtype=float),
             xr, 1, -1.0, T_out, X_out, U_out, S_out, TAU_out, QD_out, w, xt, kk, sg, *law_dims(pp, lp))

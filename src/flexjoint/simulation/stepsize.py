@@ -81,11 +81,16 @@ def closed_loop_jacobian(plant, controller, reference, disturbance=None, x0=None
     x = np.concatenate([xp0, initial_controller_state(pp, lp, rp, xp0, t)])
     wl = py(work_layout)(int(pp[0]), n, int(lp[4]), int(lp[5]))
     w = np.zeros(wl.size)
+    return central_jacobian(rhs_evaluator(pp, lp, rp, levels, dp, 0, w, wl, x.size), t, x), x
+
+
+def central_jacobian(rhs, t: float, x) -> np.ndarray:
+    """Central-difference Jacobian of the right-hand side ``rhs(t, x, dx)`` (engine.rhs_evaluator) at (t, x),
+    with the step 1e-6 max(1, |x_j|) in column j."""
     nx = x.size
     J = np.zeros((nx, nx))
     f_p = np.zeros(nx)
     f_m = np.zeros(nx)
-    rhs = rhs_evaluator(pp, lp, rp, levels, dp, 0, w, wl, nx)
     xt = x.copy()
     for j in range(nx):
         h = 1e-6 * max(1.0, abs(x[j]))
@@ -95,7 +100,7 @@ def closed_loop_jacobian(plant, controller, reference, disturbance=None, x0=None
         xt[j] = x[j] - h
         rhs(t, xt, f_m)
         J[:, j] = (f_p - f_m) / (2 * h)
-    return J, x
+    return J
 
 
 #: the smallest radius of RK4's stability region over the left half-plane's rays (at phi = 2.142 rad)

@@ -14,7 +14,7 @@ time-varying system can be unstable with all frozen eigenvalues stable).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -131,6 +131,7 @@ def frozen_time_eigenvalues(plant, controller, reference, disturbance=None, *, T
     from .._layout import work_layout
     from ..simulation.engine import rhs_evaluator
     from ..simulation.simulate import simulate
+    from ..simulation.stepsize import central_jacobian
     r = simulate(plant, controller, reference, disturbance, T=T, dt=dt)
     times = np.linspace(0.0, T, 7) if times is None else np.asarray(times, float)
     pp, lp, rp = plant.kernel(), controller.kernel(plant), reference.kernel()
@@ -138,21 +139,10 @@ def frozen_time_eigenvalues(plant, controller, reference, disturbance=None, *, T
     _, levels, dp = (disturbance or Disturbance(n=plant.n)).kernel(T)
     wl = py(work_layout)(plant.rigid.kind, plant.n, int(lp[4]), int(lp[5]))
     w = np.zeros(wl.size)
+    rhs = rhs_evaluator(pp, lp, rp, levels, dp, 0, w, wl, r.x.shape[1])
     out = []
     for t in times:
         k = int(np.argmin(np.abs(r.t - t)))
-        x = r.x[k].copy()
-        nx = x.size
-        J = np.zeros((nx, nx))
-        fp, fm = np.zeros(nx), np.zeros(nx)
-        rhs = rhs_evaluator(pp, lp, rp, levels, dp, 0, w, wl, nx)
-        for j in range(nx):
-            h = 1e-6 * max(1.0, abs(x[j]))
-            xp, xm = x.copy(), x.copy()
-            xp[j] += h
-            xm[j] -= h
-            rhs(r.t[k], xp, fp)
-            rhs(r.t[k], xm, fm)
-            J[:, j] = (fp - fm) / (2 * h)
+        J = central_jacobian(rhs, r.t[k], r.x[k].copy())
         out.append((float(r.t[k]), np.linalg.eigvals(J)))
     return out
