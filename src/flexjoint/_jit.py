@@ -1,44 +1,41 @@
-"""The package's one JIT decorator: numba.njit(cache=True), with a cache that cannot go stale.
+"""The package's one JIT decorator: numba.njit with a cache that follows what each function is made of.
 
-numba keys a cached function on its own file's time stamp only, so a change
-in a kernel that another file's kernel calls would leave the caller's cached
-machine code stale.  We therefore keep the cache in a folder named by a hash
-of the whole package's source: any change to any file gives a fresh cache.
-The folder is under $NUMBA_CACHE_DIR when that is set, else under
-$XDG_CACHE_HOME (or ~/.cache) /flexjoint.  ``NUMBA_DISABLE_JIT=1`` runs the
-same functions as plain Python.
+The cache (flexjoint/_cache.py) records with each compiled function the
+definitions its machine code was built from (its own, those inlined into it,
+those of every function and overload implementation linked into it) and
+their fingerprints, and serves the entry only while all of them are
+unchanged: an edit recompiles exactly what depends on it.  The folder is
+$NUMBA_CACHE_DIR/kernels when that is set, else $XDG_CACHE_HOME (or
+~/.cache) /flexjoint/kernels.  ``NUMBA_DISABLE_JIT=1`` runs the same
+functions as plain Python.
 """
 from __future__ import annotations
 
-import hashlib
 import os
 from pathlib import Path
 
 import numba
 import numpy as np
 
-_PKG = Path(__file__).resolve().parent
-
-
-def _source_hash() -> str:
-    h = hashlib.sha1(numba.__version__.encode())
-    for p in sorted(_PKG.rglob("*.py")):
-        h.update(p.relative_to(_PKG).as_posix().encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()[:16]
+from . import _cache
+from ._kinds import TWO_LINK
 
 
 def cache_dir() -> Path:
-    """Where the compiled kernels of this exact source are cached."""
+    """Where the compiled kernels are cached (one file per function, signature and target)."""
     base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "flexjoint")
-    return Path(base) / f"numba-{_source_hash()}"
+    return Path(base) / "kernels"
 
 
 CACHE_DIR = str(cache_dir())
 
+#: every dispatcher made by :func:`njit`, by "module.qualname" (for the cache report)
+DISPATCHERS: dict = {}
 
-def njit(fn=None, *, inline: bool | None = None, parallel: bool = False, nrt: bool = True, ir_inline: bool = False):
+
+def njit(fn=None, *, inline: bool | None = None, parallel: bool = False, nrt: bool = True, ir_inline: bool = False,
+         nogil: bool = False):
     """numba.njit(cache=True) into :data:`CACHE_DIR` (the setting is restored afterwards).
 
     ``nrt=False`` compiles without numba's runtime (no reference counting): for the hot
@@ -73,28 +70,91 @@ def njit(fn=None, *, inline: bool | None = None, parallel: bool = False, nrt: bo
     before and 24-26 s after, back to back on one (slow) machine (docs/performance-notes.md).
     """
     if fn is None:
-        return lambda f: njit(f, inline=inline, parallel=parallel, nrt=nrt, ir_inline=ir_inline)
+        return lambda f: njit(f, inline=inline, parallel=parallel, nrt=nrt, ir_inline=ir_inline, nogil=nogil)
     if inline is None:
         inline = not nrt
-    old = numba.config.CACHE_DIR
-    numba.config.CACHE_DIR = CACHE_DIR
+    opts = dict(parallel=parallel, error_model="numpy")
+    if nogil:
+        opts["nogil"] = True             # releases the GIL: Python threads run it side by side (the batch)
+    if ir_inline:
+        opts["inline"] = "always"        # numba inlines the IR at each call site (typed there, literals kept)
+    elif inline:
+        opts["forceinline"] = True
+    disp = None
+    if not nrt:
+        # numba's (private) switch to compile without the NRT: no reference counting on array
+        # arguments, which cost about half of a right-hand side.  Only for kernels that never
+        # allocate.  Should a numba release drop the switch, fall back to the ordinary compile.
+        try:
+            disp = numba.njit(_nrt=False, **opts)(fn)
+        except (TypeError, KeyError):
+            disp = None
+    if disp is None:
+        disp = numba.njit(**opts)(fn)
+    if hasattr(disp, "py_func"):                         # not under NUMBA_DISABLE_JIT=1
+        _cache.attach(disp, CACHE_DIR)
+        DISPATCHERS[f"{fn.__module__}.{fn.__qualname__}"] = disp
+        if opts.get("forceinline"):
+            _inline_only_literal_n(disp)
+    return disp
+
+
+#: the parameter names that carry a robot's joint count
+_N_NAMES = ("n_",)
+
+
+def _inline_only_literal_n(disp):
+    """Compile ``disp`` always-inline only where its joint count is a literal.
+
+    With n literal (the two-link arm, specialised robots) the kernels' loops unroll and inlining the
+    whole right-hand side into one function is what makes it fast.  With n read at run time (every
+    other n-DOF robot) an always-inline kernel is copied into every call site, and LLVM's loop passes
+    over the copies of its loops cost far more than the calls save: the sampled-data engine of the
+    3-link arm took 95 s of CPU to compile that way, against 21 s with n literal (docs/performance-notes.md).
+    So a kernel whose n is not literal is compiled as a function of its own and called.
+    """
+    import inspect
+    from numba.core import types
     try:
-        opts = dict(cache=True, parallel=parallel, error_model="numpy")
-        if ir_inline:
-            opts["inline"] = "always"        # numba inlines the IR at each call site (typed there, literals kept)
-        elif inline:
-            opts["forceinline"] = True
-        if not nrt:
-            # numba's (private) switch to compile without the NRT: no reference counting on array
-            # arguments, which cost about half of a right-hand side.  Only for kernels that never
-            # allocate.  Should a numba release drop the switch, fall back to the ordinary compile.
-            try:
-                return numba.njit(_nrt=False, **opts)(fn)
-            except (TypeError, KeyError):
-                pass
-        return numba.njit(**opts)(fn)
-    finally:
-        numba.config.CACHE_DIR = old
+        params = list(inspect.signature(disp.py_func).parameters)
+    except (TypeError, ValueError):
+        return
+    where = [i for i, p in enumerate(params) if p in _N_NAMES]
+    if not where:
+        return
+    comp = disp._compiler
+    core = comp._compile_core
+
+    def compile_core(args, return_type):
+        generic = any(i < len(args) and isinstance(args[i], types.Integer)
+                      and not isinstance(args[i], types.Literal) for i in where)
+        if not generic:
+            return core(args, return_type)
+        comp.targetoptions["forceinline"] = False
+        try:
+            return core(args, return_type)
+        finally:
+            comp.targetoptions["forceinline"] = True
+    comp._compile_core = compile_core
+
+
+def cache_report() -> dict:
+    """This process's cache events: {"hits": n, "misses": n, "stale": n, "waited": n, "compiled": [names]}.
+
+    A miss is a compilation (nothing usable on disk); "stale" counts entries
+    refused because a definition they were built from has changed since;
+    "waited": entries another process was compiling, loaded when it finished.
+    """
+    st = _cache.STATS
+    out = {"hits": sum(v for (e, _), v in st.items() if e == "hit")}
+    out["misses"] = sum(v for (e, _), v in st.items() if e == "miss")
+    out["stale"] = sum(v for (e, _), v in st.items() if e == "stale")
+    out["waited"] = sum(v for (e, _), v in st.items() if e == "waited")
+    out["compiled"] = sorted({name for (e, name), v in st.items() if e == "miss"})
+    out["stale_names"] = sorted({name for (e, name), v in st.items() if e == "stale"})
+    out["loaded"] = list(_cache.LOADED)
+    out["saved"] = list(_cache.SAVED)
+    return out
 
 
 _specialised: dict = {}
@@ -157,9 +217,16 @@ def literal_entry(fn, args, literal):
     Calling it skips numba's type dispatch (microseconds for many arguments), so the
     caller must pass arguments of exactly these types (the standalone Controller checks
     them itself).  Without the JIT it is ``fn``.
+
+    The robot's dimensions: every kernel takes (kind, n, n_par, n_mc) as its last four
+    arguments.  For the two-link arm all four are compiled in.  For an n-DOF robot only
+    the kind is, and n, n_par, n_mc are read at run time, so that one compilation of each
+    engine serves every robot (:func:`specialised` says when a robot's own literal-n
+    compilation is used instead).
     """
     if not hasattr(fn, "compile"):                   # NUMBA_DISABLE_JIT=1
         return fn
+    literal = _dims_policy(fn, args, tuple(literal))
     lits = tuple(int(args[i]) for i in literal)
     key = (fn, literal, lits, *map(_type_key, args))
     entry = _specialised.get(key)
@@ -169,6 +236,54 @@ def literal_entry(fn, args, literal):
         entry = fn.compile(sig)
         _specialised[key] = entry
     return entry
+
+
+#: robots (kind, n, n_par, n_mc) whose engines are compiled with n literal (:func:`specialise`)
+LITERAL_N_ROBOTS: set = set()
+#: FLEXJOINT_LITERAL_N=1: every n-DOF robot's engines compiled for its literal n
+_LITERAL_N_ALL = os.environ.get("FLEXJOINT_LITERAL_N", "") not in ("", "0")
+
+
+def specialise(kind: int, n: int, n_par: int, n_mc: int, on: bool = True) -> None:
+    """Compile (or stop compiling) the engines of the n-DOF robot with these dimensions for its literal n.
+
+    A literal n gives constant trip counts and offsets (unrolled loops; docs/performance-notes.md measures the
+    gain) at the price of a compilation per robot and engine.  Without it an n-DOF robot runs the engines
+    compiled once for every n.  A specialisation already in the cache is used whether or not it was asked for
+    in this process (the results are the same, bit for bit).
+    """
+    (LITERAL_N_ROBOTS.add if on else LITERAL_N_ROBOTS.discard)((int(kind), int(n), int(n_par), int(n_mc)))
+
+
+def _dims_policy(fn, args, literal):
+    """The literal positions of a call after the dimension rule of :func:`literal_entry`."""
+    m = len(args)
+    last = tuple(range(m - 4, m))
+    if m < 4 or not set(last) <= set(literal):
+        return literal
+    dims = tuple(int(args[i]) for i in last)
+    if dims[0] == TWO_LINK or dims in LITERAL_N_ROBOTS or _LITERAL_N_ALL:
+        return literal
+    memo = (fn, literal, dims, *map(_type_key, args))
+    got = _POLICY.get(memo)
+    if got is None:
+        generic = tuple(i for i in literal if i not in last[1:])
+        got = _POLICY[memo] = literal if _literal_cached(fn, args, literal) else generic
+    return got
+
+
+_POLICY: dict = {}
+
+
+def _literal_cached(fn, args, literal) -> bool:
+    """Whether the cache holds a usable compilation of ``fn`` for these literals (not compiling anything)."""
+    from numba import typeof, types
+    sig = tuple(types.literal(int(a)) if i in literal else typeof(a) for i, a in enumerate(args))
+    key = (fn, literal, tuple(int(args[i]) for i in literal), *map(_type_key, args))
+    if key in _specialised:
+        return True
+    cache = getattr(fn, "_cache", None)
+    return isinstance(cache, _cache.DepCache) and cache.probe(sig, fn.targetctx)
 
 
 def py(fn):
@@ -190,8 +305,7 @@ def is_cached(fn) -> bool:
     py = getattr(fn, "py_func", None)
     if py is None:                                   # NUMBA_DISABLE_JIT=1: nothing to compile
         return True
-    mod = py.__module__.rsplit(".", 1)[-1]
-    return any(Path(CACHE_DIR).rglob(f"{mod}.{py.__qualname__}-*.nbi"))
+    return bool(_cache.cached_entries(py, CACHE_DIR))
 
 
 #: set in a compile helper's environment (and by a user who wants none: FLEXJOINT_COMPILE_HELPER=0)

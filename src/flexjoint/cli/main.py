@@ -128,6 +128,19 @@ def build_parser() -> argparse.ArgumentParser:
                     help="switch the scenario's controller (keeping its shared gains)")
     pu.add_argument("--quiet", action="store_true")
 
+    pk = sub.add_parser("compile", help="compile the engines of scenarios ahead of their runs, on every core")
+    pk.add_argument("scenarios", nargs="*", default=["paper"],
+                    help="scenario files or packaged names (default: paper)")
+    pk.add_argument("--controllers", default=None,
+                    help="comma list, or 'all' (default: each scenario's own controller)")
+    pk.add_argument("--engines", default="simulate,metrics",
+                    help="comma list of simulate, batch, sampled, step, metrics, or 'all' (default simulate,metrics)")
+    pk.add_argument("--literal-n", action="store_true",
+                    help="n-DOF robots: compile the robot's own engines with n literal (faster runs, one "
+                         "compilation per robot; default: the engines every n-DOF robot shares)")
+    pk.add_argument("--jobs", type=_positive(int), default=None, help="processes (default: one per core)")
+    pk.add_argument("--quiet", action="store_true", help="no line per job")
+
     ps = sub.add_parser("simulate", help="one closed-loop run on the section-6 arm; writes signals and metrics")
     ps.add_argument("--controller", default="ra-oftc", help=f"one of {', '.join(_law_names())} (default ra-oftc)")
     ps.add_argument("--reading", default=None, help="RA-OFTC reading: implementable (default) or paper")
@@ -159,6 +172,29 @@ def _cmd_paper(args) -> int:
     written = write_paper_outputs(run, Path(args.out))
     print(table1_markdown(table1_rows(run["metrics"])))
     say(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def _cmd_compile(args) -> int:
+    from ..controllers.registry import get, names
+    from ..scenarios import warm
+    from ..scenarios.schema import all_packaged
+    engines = list(warm.ENGINES) if args.engines.strip() == "all" else [e.strip() for e in args.engines.split(",")]
+    laws = None
+    if args.controllers:
+        laws = names() if args.controllers.strip() == "all" else [get(c.strip()).name for c in args.controllers.split(",")]
+    for s in args.scenarios:
+        if s not in all_packaged() and not Path(s).is_file():
+            raise ValueError(f"scenario: no packaged scenario or file {s!r}; see 'flexjoint scenarios'")
+    jobs = warm.jobs(args.scenarios, laws, engines, specialise=args.literal_n)
+    t0 = time.perf_counter()
+
+    def progress(done, total, label, secs):
+        if not args.quiet:
+            print(f"[{done}/{total}] {label}: {secs:.1f} s", file=sys.stderr, flush=True)
+    done = warm.warm(jobs, processes=args.jobs, progress=progress)
+    print(f"flexjoint compile: {len(done)} of {len(jobs)} jobs run in {time.perf_counter() - t0:.1f} s "
+          f"({len(jobs) - len(done)} cached already); later runs load them from the cache", file=sys.stderr)
     return 0
 
 
@@ -443,7 +479,7 @@ def _main(argv) -> int:
     try:
         commands = {"paper": _cmd_paper, "simulate": _cmd_simulate, "scenarios": _cmd_scenarios, "run": _cmd_run,
                     "sweep": _cmd_sweep, "plot": _cmd_plot, "study": _cmd_study, "check": _cmd_check,
-                    "tune": _cmd_tune, "compare": _cmd_compare}
+                    "tune": _cmd_tune, "compare": _cmd_compare, "compile": _cmd_compile}
         return commands[args.command](args)
     except DivergenceError as exc:
         print(f"flexjoint: error: {exc}", file=sys.stderr)

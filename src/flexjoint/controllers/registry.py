@@ -13,8 +13,9 @@ and the CLI know it.  Compiled code reaches the law through :func:`law_call` and
 other ``law_*`` functions below, whose first argument is the law's id as a literal
 int: numba resolves the call at compile time, so a run compiles only the law it uses.
 
-The id is a hash of the law's name and of its module's source, so that numba's cache
-(keyed on the literal) never serves machine code of an older version of the law.
+The id is a hash of the law's name (stable across edits: numba's cache checks what each
+compiled function was built from, flexjoint/_cache.py); ``version`` hashes the law's module
+source, for results that must be recomputed when the law changes (``flexjoint compare``).
 """
 from __future__ import annotations
 
@@ -56,6 +57,7 @@ class Law:
     description: str = ""
     references: str = ""
     id: int = field(default=0)
+    version: str = field(default="")   # a hash of the law's module source (set by register)
 
     def state_names(self, n: int, n_par: int) -> list[str]:
         """Names of the controller state's entries."""
@@ -79,12 +81,16 @@ _BY_ID: dict[int, Law] = {}
 
 
 def _law_id(law: Law) -> int:
+    return (zlib.crc32(law.name.encode()) & 0x3FFFFFFF) | 0x1000   # < 2^30: exact in a float
+
+
+def _law_version(law: Law) -> str:
     mod = inspect.getmodule(law.kernel.py_func if hasattr(law.kernel, "py_func") else law.kernel)
     try:
         src = inspect.getsource(mod) if mod is not None else ""
     except (OSError, TypeError):
         src = ""
-    return (zlib.crc32((law.name + "\0" + src).encode()) & 0x3FFFFFFF) | 0x1000   # < 2^30: exact in a float
+    return f"{zlib.crc32(src.encode()):08x}"
 
 
 def register(law: Law) -> Law:
@@ -94,6 +100,7 @@ def register(law: Law) -> Law:
     if law.name in _BY_NAME:
         raise ValueError(f"controller {law.name!r}: already registered")
     object.__setattr__(law, "id", _law_id(law))
+    object.__setattr__(law, "version", _law_version(law))
     if law.id in _BY_ID:
         raise ValueError(f"controller {law.name!r}: id clash with {_BY_ID[law.id].name!r}; rename it")
     _BY_NAME[law.name] = law

@@ -18,11 +18,9 @@ import sys
 import time
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
-from numba import prange
 
-from .._jit import call_with_dims, njit
+from .._jit import literal_entry, njit
 from .._layout import law_code
 from ..controllers.registry import law_of
 from ..metrics import kernels as mk
@@ -57,16 +55,21 @@ class BatchResult:
     wall_s: float
 
 
-@njit(parallel=True)
+@njit(nogil=True)
 def batch_kernel(PP3, LP, RP, bounds, steps, LEVELS, DP, X0, shared, MEM, NREAL, blowup, AMP, ms, dec_every, DEC,
-                 VALS, CODES, STATUS, TFAIL, IFAIL, threads, W_, code_, law_, kind_, n_, n_par_, n_mc_):
-    """Run every group g of W_ members in SIMD lanes: RK4 runs, Table I rows, decimated e and u.  A prange over
-    the threads, each with its work arrays, runs groups th, th + nth, ... (their costs are alike).
+                 VALS, CODES, STATUS, TFAIL, IFAIL, th, nth, W_, code_, law_, kind_, n_, n_par_, n_mc_):
+    """Run the groups th, th + nth, ... of W_ members each in SIMD lanes: RK4 runs, Table I rows, decimated e
+    and u.  One call per thread (:func:`_run_batch_law` starts nth of them; the kernel releases the GIL), each
+    with its own work arrays; groups of one batch cost alike, so striding balances them.
 
     Group g's lane l is member MEM[g, l]; its first NREAL[g] lanes are members
     of their own, the rest repeat one (their results are dropped).  (W_, code_, law_):
     lanes, the law's structural code and its registry id; (kind_, n_, n_par_, n_mc_): the robot's
-    dimensions; all compiled in (call through _jit.call_with_dims).
+    dimensions (call through _jit.call_with_dims).
+
+    Threads, not numba's prange: a parallel kernel is compiled twice over (numba outlines the loop's body into
+    a kernel of its own, which holds the whole lane engine again), and the batch's cold start was the slowest
+    of all the engines' (docs/performance-notes.md).
     """
     G = MEM.shape[0]
     total = 0
@@ -76,41 +79,58 @@ def batch_kernel(PP3, LP, RP, bounds, steps, LEVELS, DP, X0, shared, MEM, NREAL,
     n = n_
     W = W_
     rows = lane_rows(LP[0], law_, kind_, n_, n_par_, n_mc_)[-1]
-    nth = max(1, min(threads, G))
-    for th in prange(nth):                # one set of work arrays per thread, groups th, th + nth, ...
-        buf = np.empty(rows * W)
-        T_out = np.empty(R)
-        E_out = np.empty((W, R, n))       # e = q_d - q and u only: what the metrics need
-        U_out = np.empty((W, R, n))
-        st = np.zeros(W, dtype=np.int64)
-        tf = np.zeros(W)
-        fi = np.full(W, -1, dtype=np.int64)
-        tmp = np.zeros(4 * n)
-        levels0 = np.zeros((1, n))
-        for g in range(th, G, nth):
-            buf[:] = 0.0
-            lanes_run(buf, tmp, levels0, MEM[g], PP3, LP, RP, LEVELS, DP, X0, shared, bounds, steps, blowup,
-                      T_out, E_out, U_out, st, tf, fi, W_, code_, law_, kind_, n_, n_par_, n_mc_)
-            for l in range(NREAL[g]):
-                b = MEM[g, l]
-                STATUS[b] = st[l]
-                if st[l] != STATUS_OK:
-                    TFAIL[b] = tf[l]
-                    IFAIL[b] = fi[l]
-                    for j in range(VALS.shape[1]):
-                        VALS[b, j] = math.nan
-                        CODES[b, j] = -1
-                    continue
-                E = E_out[l]
-                U = U_out[l]
-                mk.table1_row(T_out, E, U, AMP[b], ms[0], ms[1], ms[2], ms[3], VALS[b], CODES[b])
-                if dec_every > 0:
-                    rr = 0
-                    for kk in range(0, R, dec_every):
-                        for i in range(n):
-                            DEC[b, rr, i] = E[kk, i]
-                            DEC[b, rr, n + i] = U[kk, i]
-                        rr += 1
+    buf = np.empty(rows * W)
+    T_out = np.empty(R)
+    E_out = np.empty((W, R, n))       # e = q_d - q and u only: what the metrics need
+    U_out = np.empty((W, R, n))
+    st = np.zeros(W, dtype=np.int64)
+    tf = np.zeros(W)
+    fi = np.full(W, -1, dtype=np.int64)
+    tmp = np.zeros(4 * n)
+    levels0 = np.zeros((1, n))
+    for g in range(th, G, nth):
+        buf[:] = 0.0
+        lanes_run(buf, tmp, levels0, MEM[g], PP3, LP, RP, LEVELS, DP, X0, shared, bounds, steps, blowup,
+                  T_out, E_out, U_out, st, tf, fi, W_, code_, law_, kind_, n_, n_par_, n_mc_)
+        for l in range(NREAL[g]):
+            b = MEM[g, l]
+            STATUS[b] = st[l]
+            if st[l] != STATUS_OK:
+                TFAIL[b] = tf[l]
+                IFAIL[b] = fi[l]
+                for j in range(VALS.shape[1]):
+                    VALS[b, j] = math.nan
+                    CODES[b, j] = -1
+                continue
+            E = E_out[l]
+            U = U_out[l]
+            mk.table1_row(T_out, E, U, AMP[b], ms[0], ms[1], ms[2], ms[3], VALS[b], CODES[b])
+            if dec_every > 0:
+                rr = 0
+                for kk in range(0, R, dec_every):
+                    for i in range(n):
+                        DEC[b, rr, i] = E[kk, i]
+                        DEC[b, rr, n + i] = U[kk, i]
+                    rr += 1
+
+
+def _threads(threads) -> int:
+    """Threads for a batch: ``threads``, else NUMBA_NUM_THREADS when set, else every core."""
+    if threads:
+        return max(1, int(threads))
+    env = os.environ.get("NUMBA_NUM_THREADS")
+    return max(1, int(env)) if env and env.isdigit() else default_threads()
+
+
+def _in_threads(nth: int, fn) -> None:
+    """fn(0), ..., fn(nth - 1), each in a thread of its own (fn releases the GIL); the first error is raised."""
+    if nth == 1:
+        fn(0)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+    with ThreadPoolExecutor(nth) as ex:
+        for f in [ex.submit(fn, th) for th in range(nth)]:
+            f.result()
 
 
 def lane_groups(idx, W: int):
@@ -189,7 +209,7 @@ def _run_batch_law(runs, *, T: float = 3.0, dt: float = 5e-4, metrics: MetricSet
     if decimate is not None and (int(decimate) != decimate or decimate < 1):
         raise ValueError(f"batch.decimate: must be a positive integer, got {decimate}")
     n = runs[0].plant.n
-    nth_guess = min(int(threads), numba.config.NUMBA_NUM_THREADS) if threads else numba.get_num_threads()
+    nth_guess = _threads(threads)
     check_run(T, dt, floats_per_record=nth_guess * (2 * n * LANES + 1)      # the size guard: work arrays and
               + (-(-len(runs) * 2 * n // int(decimate)) if decimate else 0))  # decimated signals
     if check_dt:
@@ -263,33 +283,29 @@ def _run_batch_law(runs, *, T: float = 3.0, dt: float = 5e-4, metrics: MetricSet
                    for g in range(len(NREAL))]
     if chunk is None:
         chunk = max(1, N // 50) if progress else N
-    old_threads = numba.get_num_threads()
-    if threads:
-        numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
-    nth = numba.get_num_threads()
+    nth = _threads(threads)
     chunk_groups = nth * max(1, -(-chunk // (W * nth)))    # groups per call: a multiple of the threads
     t0 = time.perf_counter()
     done = 0
-    try:
-        a = 0
-        while a < len(groups):
-            code = groups[a][0]
-            b = a
-            while b < len(groups) and b - a < chunk_groups and groups[b][0] == code:
-                b += 1
-            MEM = np.ascontiguousarray(np.vstack([m for _, m, _ in groups[a:b]]))
-            NREAL = np.concatenate([r for _, _, r in groups[a:b]])
-            call_with_dims(batch_kernel, PP3, LP, RP, bounds, steps, LEVELS, DP, X0, shared, MEM, NREAL,
-                           float(blowup), AMP, ms, dec, DEC, VALS, CODES, STATUS, TFAIL, IFAIL, nth, W, code[0],
-                           code[1], *dims(PP3[0, 0]), extra=3)
-            done += int(NREAL.sum())
-            a = b
-            if progress:
-                el = time.perf_counter() - t0
-                print(f"\rbatch: {done}/{N} runs, {el:.1f} s, {done / el:.0f} runs/s", end="", file=sys.stderr,
-                      flush=True)
-    finally:
-        numba.set_num_threads(old_threads)
+    a = 0
+    while a < len(groups):
+        code = groups[a][0]
+        b = a
+        while b < len(groups) and b - a < chunk_groups and groups[b][0] == code:
+            b += 1
+        MEM = np.ascontiguousarray(np.vstack([m for _, m, _ in groups[a:b]]))
+        NREAL = np.concatenate([r for _, _, r in groups[a:b]])
+        k = min(nth, b - a)
+        args = (PP3, LP, RP, bounds, steps, LEVELS, DP, X0, shared, MEM, NREAL, float(blowup), AMP, ms, dec, DEC,
+                VALS, CODES, STATUS, TFAIL, IFAIL, 0, k, W, code[0], code[1], *dims(PP3[0, 0]))
+        entry = _entry(args)                               # compiled (or loaded) once, here, then called per thread
+        _in_threads(k, lambda th: entry(*args[:21], th, *args[22:]))
+        done += int(NREAL.sum())
+        a = b
+        if progress:
+            el = time.perf_counter() - t0
+            print(f"\rbatch: {done}/{N} runs, {el:.1f} s, {done / el:.0f} runs/s", end="", file=sys.stderr,
+                  flush=True)
     wall = time.perf_counter() - t0
     if progress:
         print(file=sys.stderr)
@@ -314,6 +330,12 @@ def _run_batch_law(runs, *, T: float = 3.0, dt: float = 5e-4, metrics: MetricSet
                                                  for a, b, s in zip(bounds[:-1], bounds[1:], steps)]), [T]])
         t_sig = t_full[::dec]
     return BatchResult(table, DEC if dec else None, t_sig, wall)
+
+
+def _entry(args):
+    """batch_kernel's compiled entry for ``args`` (W, code, law and the robot's dimensions compiled in)."""
+    m = len(args)
+    return literal_entry(batch_kernel, args, tuple(range(m - 7, m)))
 
 
 def _check_stable_dt(runs, index, T, dt):

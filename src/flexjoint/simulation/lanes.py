@@ -138,7 +138,7 @@ def _rk4_update(buf, h6, blowup, W_, law_, kind_, n_, n_par_, n_mc_):
     return bad
 
 
-@njit(nrt=False)
+@njit(nrt=False, ir_inline=True)   # one call site (the batch kernel): no compiled level of its own
 def lanes_run(buf, tmp, levels0, mem, PPs, LP, RP, LEVELS, DP, X0, shared, bounds, steps, blowup, T_out, E_out,
               U_out, status, t_fail, i_fail, W_, code_, law_, kind_, n_, n_par_, n_mc_):
     """RK4 of W_ members (lane l: member mem[l]) in lockstep; records e = q_d - q and u of lane l at E_out[l],

@@ -157,15 +157,16 @@ def check_names(controllers=None, scenarios=None) -> tuple[list[str], list[Compa
 
 def points(controllers, scenarios, T: float = 3.0) -> list[dict]:
     """Every run, controller-major (a chunk then compiles one law): {'scenario', 'controller', 'data', 'run_id'}.
-    The run id hashes the scenario, the law's registry id (its module's source) and VERSION."""
+    The run id hashes the scenario, the law's registry id and version (its module's source) and VERSION."""
     from ..controllers.registry import get
     out = []
     bases = {s.name: scenario_data(s, T) for s in scenarios}
     for c in controllers:
-        law_id = get(c).id          # a hash of the law's module source: a law edited since is run again
+        law = get(c)                # its version hashes the law's module source: a law edited since is run again
         for s in scenarios:
             data = with_controller(bases[s.name], c)
-            rid = hashlib.sha1(json.dumps({"compare": VERSION, "law": law_id, "data": data}, sort_keys=True,
+            rid = hashlib.sha1(json.dumps({"compare": VERSION, "law": [law.id, law.version], "data": data},
+                                          sort_keys=True,
                                           default=str).encode()).hexdigest()[:16]
             out.append({"scenario": s.name, "controller": c, "data": data, "run_id": rid})
     return out
