@@ -313,19 +313,19 @@ def small_result(plant, ref):
 
 def _expected_columns(n=2, n_par=5):
     cols = ["t"] + state_names(n, n_par)
-    for i in range(n):
+    for i in range(1, n + 1):                      # joints count from 1, as in the metrics (rms[1])
         cols += [f"q_d[{i}]", f"u[{i}]", f"tau_d[{i}]"]
     for name in SIGNALS:
-        cols += [f"{name}[{i}]" for i in range(n)]
+        cols += [f"{name}[{i}]" for i in range(1, n + 1)]
     return cols
 
 
 def test_state_names_layout():
     names = state_names(2, 5)
-    assert names[:8] == ["q[0]", "q[1]", "theta[0]", "theta[1]", "qdot[0]", "qdot[1]",
-                         "thetadot[0]", "thetadot[1]"]
-    assert names[8:12] == ["y1[0]", "y1[1]", "y2[0]", "y2[1]"]
-    assert names[12:] == [f"P_hat[{j}]" for j in range(5)] + [f"d_hat[{j}]" for j in range(3)]
+    assert names[:8] == ["q[1]", "q[2]", "theta[1]", "theta[2]", "qdot[1]", "qdot[2]",
+                         "thetadot[1]", "thetadot[2]"]
+    assert names[8:12] == ["y1[1]", "y1[2]", "y2[1]", "y2[2]"]
+    assert names[12:] == [f"P_hat[{j}]" for j in range(1, 6)] + [f"d_hat[{j}]" for j in range(1, 4)]
 
 
 def test_to_csv(tmp_path, small_result):
@@ -339,9 +339,9 @@ def test_to_csv(tmp_path, small_result):
     assert data.shape == (len(r.t), len(header))
     np.testing.assert_allclose(data[:, 0], r.t, rtol=1e-15)
     np.testing.assert_allclose(data[:, 1:1 + r.x.shape[1]], r.x, rtol=1e-15)
-    col = header.index("tau_d[1]")
+    col = header.index("tau_d[2]")
     np.testing.assert_array_equal(data[:, col], r.tau_d[:, 1])
-    col = header.index("Phi[0]")
+    col = header.index("Phi[1]")
     np.testing.assert_allclose(data[:, col], r.signals["Phi"][:, 0], rtol=1e-15)
 
 
@@ -352,10 +352,10 @@ def test_to_pandas(small_result):
     assert df.index.name == "t"
     assert list(df.columns) == _expected_columns()[1:]
     np.testing.assert_array_equal(df.index.to_numpy(), r.t)
-    np.testing.assert_array_equal(df["q[0]"].to_numpy(), r.q[:, 0])
-    np.testing.assert_array_equal(df["u[1]"].to_numpy(), r.u[:, 1])
-    np.testing.assert_array_equal(df["v2[1]"].to_numpy(), r.signals["v2"][:, 1])
-    np.testing.assert_array_equal(df[["e[0]", "e[1]"]].to_numpy(), r.signals["e"])
+    np.testing.assert_array_equal(df["q[1]"].to_numpy(), r.q[:, 0])
+    np.testing.assert_array_equal(df["u[2]"].to_numpy(), r.u[:, 1])
+    np.testing.assert_array_equal(df["v2[2]"].to_numpy(), r.signals["v2"][:, 1])
+    np.testing.assert_array_equal(df[["e[1]", "e[2]"]].to_numpy(), r.signals["e"])
 
 
 def test_npz_round_trip(tmp_path, small_result):

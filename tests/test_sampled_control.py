@@ -178,40 +178,43 @@ def test_online_reference_equals_bound_reference(setup):
     twin = Controller(RAOFTC(), plant)
     twin.reset(0.0, x[:2], x[2:4], q_d=ref(0.0)[0], q_d_dot=ref(0.0)[1], q_d_ddot=ref(0.0)[2])
     twin.set_state(online.state)
-    a = online.step(1.0, q, th, 1e-4, q_d=qd, q_d_dot=qdd, q_d_ddot=qddd).copy()
-    b = twin.step(1.0, q, th, 1e-4, q_d=qd + 0.01, q_d_dot=qdd, q_d_ddot=qddd).copy()
+    a = online.step(0.005, q, th, 1e-4, q_d=qd, q_d_dot=qdd, q_d_ddot=qddd).copy()   # the next sample: t + dt
+    b = twin.step(0.005, q, th, 1e-4, q_d=qd + 0.01, q_d_dot=qdd, q_d_ddot=qddd).copy()
     assert np.abs(a - b).max() > 1.0                        # the law reads the reference it is handed
 
 
 # --------------------------------------------------------------------------
 # Bad input: a ValueError naming the argument; nothing changes
 # --------------------------------------------------------------------------
+T1 = 0.0501            # the next sample after the step at 0.05 with dt = 1e-4 (Controller's timing rule)
+
+
 def _bad_calls(x, full):
     q, th = x[:2], x[2:4]
     v = dict(qdot=np.zeros(2), thetadot=np.zeros(2)) if full else {}
     nan2 = np.array([0.0, np.nan])
     inf2 = np.array([np.inf, 0.0])
     calls = [
-        ("q", dict(t=0.1, q=nan2, theta=th, dt=1e-4, **v)),
-        ("q", dict(t=0.1, q=inf2, theta=th, dt=1e-4, **v)),
-        ("theta", dict(t=0.1, q=q, theta=nan2, dt=1e-4, **v)),
-        ("q", dict(t=0.1, q=np.zeros(1), theta=th, dt=1e-4, **v)),
-        ("q", dict(t=0.1, q=np.zeros((2, 1)), theta=th, dt=1e-4, **v)),
-        ("theta", dict(t=0.1, q=q, theta=[0.0, 0.0, 0.0], dt=1e-4, **v)),
-        ("q", dict(t=0.1, q="ab", theta=th, dt=1e-4, **v)),
+        ("q", dict(t=T1, q=nan2, theta=th, dt=1e-4, **v)),
+        ("q", dict(t=T1, q=inf2, theta=th, dt=1e-4, **v)),
+        ("theta", dict(t=T1, q=q, theta=nan2, dt=1e-4, **v)),
+        ("q", dict(t=T1, q=np.zeros(1), theta=th, dt=1e-4, **v)),
+        ("q", dict(t=T1, q=np.zeros((2, 1)), theta=th, dt=1e-4, **v)),
+        ("theta", dict(t=T1, q=q, theta=[0.0, 0.0, 0.0], dt=1e-4, **v)),
+        ("q", dict(t=T1, q="ab", theta=th, dt=1e-4, **v)),
         ("t", dict(t=0.0, q=q, theta=th, dt=1e-4, **v)),            # not after the last sample (0.05)
         ("t", dict(t=0.04, q=q, theta=th, dt=1e-4, **v)),
         ("t", dict(t=np.nan, q=q, theta=th, dt=1e-4, **v)),
-        ("dt", dict(t=0.1, q=q, theta=th, dt=0.0, **v)),
-        ("dt", dict(t=0.1, q=q, theta=th, dt=-1e-4, **v)),
-        ("dt", dict(t=0.1, q=q, theta=th, dt=np.inf, **v)),
-        ("q_d_dot", dict(t=0.1, q=q, theta=th, dt=1e-4, q_d=np.zeros(2), **v)),
-        ("q_d", dict(t=0.1, q=q, theta=th, dt=1e-4, q_d=nan2, q_d_dot=np.zeros(2), q_d_ddot=np.zeros(2), **v)),
+        ("dt", dict(t=T1, q=q, theta=th, dt=0.0, **v)),
+        ("dt", dict(t=T1, q=q, theta=th, dt=-1e-4, **v)),
+        ("dt", dict(t=T1, q=q, theta=th, dt=np.inf, **v)),
+        ("q_d", dict(t=T1, q=q, theta=th, dt=1e-4, q_d=np.zeros(2), **v)),     # a bound reference: no q_d
+        ("q_d", dict(t=T1, q=q, theta=th, dt=1e-4, q_d=nan2, q_d_dot=np.zeros(2), q_d_ddot=np.zeros(2), **v)),
     ]
     if full:
-        calls += [("qdot", dict(t=0.1, q=q, theta=th, dt=1e-4, qdot=nan2, thetadot=np.zeros(2))),
-                  ("thetadot", dict(t=0.1, q=q, theta=th, dt=1e-4, qdot=np.zeros(2), thetadot=inf2)),
-                  ("qdot", dict(t=0.1, q=q, theta=th, dt=1e-4))]
+        calls += [("qdot", dict(t=T1, q=q, theta=th, dt=1e-4, qdot=nan2, thetadot=np.zeros(2))),
+                  ("thetadot", dict(t=T1, q=q, theta=th, dt=1e-4, qdot=np.zeros(2), thetadot=inf2)),
+                  ("qdot", dict(t=T1, q=q, theta=th, dt=1e-4))]
     return calls
 
 
@@ -234,8 +237,8 @@ def test_bad_measurements_raise_and_change_nothing(setup, name):
             np.testing.assert_array_equal(c.signals[k], before[2][k])
     # the next valid call returns what it would have returned
     q = x[:2] + 1e-3
-    a = c.step(0.1, q, x[2:4], 1e-4, **v).copy()
-    b = twin.step(0.1, q, x[2:4], 1e-4, **v).copy()
+    a = c.step(T1, q, x[2:4], 1e-4, **v).copy()
+    b = twin.step(T1, q, x[2:4], 1e-4, **v).copy()
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(c.state, twin.state)
 
@@ -285,10 +288,10 @@ def test_step_reuses_its_buffers(setup):
     tracemalloc.start()
     try:
         for k in range(100):
-            c.step(1e-3 + k * 1e-4, q, th, 1e-4)
+            c.step(4e-4 + k * 1e-4, q, th, 1e-4)      # the timing rule: each step at the last t + dt
         base = tracemalloc.get_traced_memory()[0]
         for k in range(100, 5100):
-            c.step(1e-3 + k * 1e-4, q, th, 1e-4)
+            c.step(4e-4 + k * 1e-4, q, th, 1e-4)      # the timing rule: each step at the last t + dt
         grown = tracemalloc.get_traced_memory()[0] - base
     finally:
         tracemalloc.stop()

@@ -14,12 +14,60 @@ EXIT_USAGE = 2       # bad input: nothing was run or written
 EXIT_DIVERGED = 3    # a single run diverged
 
 
+EXIT_INTERRUPTED = 130   # Ctrl-C (128 + SIGINT, as a shell reports it)
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (no usage dump) and a non-zero exit."""
+    """argparse with one-line errors (no usage dump), a non-zero exit and "did you mean" for a misspelled flag."""
 
     def error(self, message):
         sys.stderr.write(f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
         sys.exit(EXIT_USAGE)
+
+    def parse_args(self, args=None, namespace=None):
+        ns, extras = self.parse_known_args(args, namespace)
+        if extras:
+            self.error("unrecognized arguments: " + " ".join(extras) + _did_you_mean(self, ns, extras))
+        return ns
+
+
+def _did_you_mean(parser, ns, extras) -> str:
+    """' (did you mean --stiffness?)' for the first misspelled flag: a flag of the chosen command, or for a
+    command that takes --set, a scenario key (--set plant.stiffness=VALUE)."""
+    import difflib
+    sub = None
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            sub = action.choices.get(getattr(ns, "command", None))
+    flags = [o for a in (sub or parser)._actions for o in a.option_strings if o.startswith("--")]
+    for token in extras:
+        if not token.startswith("--"):
+            continue
+        word = token.split("=", 1)[0]
+        close = difflib.get_close_matches(word, flags, n=1, cutoff=0.75)
+        if close:
+            return f" (did you mean {close[0]}?)"
+        if "--set" in flags:
+            keys = _scenario_keys()
+            bare = word.lstrip("-").replace("-", "_")
+            hit = difflib.get_close_matches(bare, [k.rsplit(".", 1)[-1] for k in keys], n=1, cutoff=0.75)
+            if hit:
+                key = next(k for k in keys if k.rsplit(".", 1)[-1] == hit[0])
+                return f" (did you mean --set {key}=VALUE?)"
+    return ""
+
+
+def _scenario_keys() -> list[str]:
+    """The key paths of the packaged paper scenario (what --set takes), e.g. plant.stiffness."""
+    from ..scenarios.schema import packaged_data
+
+    def leaves(d, prefix=""):
+        for k, v in d.items():
+            if isinstance(v, dict):
+                yield from leaves(v, f"{prefix}{k}.")
+            else:
+                yield f"{prefix}{k}"
+    return sorted(leaves(packaged_data("paper")))
 
 
 def _positive(kind=float):
@@ -50,7 +98,9 @@ def _law_names() -> list[str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .. import __version__
     p = _Parser(prog="flexjoint", description="Simulate, control and study flexible-joint robot manipulators.")
+    p.add_argument("--version", action="version", version=f"flexjoint {__version__}")
     sub = p.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
     sub.required = True
 
@@ -60,7 +110,8 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--dt", type=_positive(), default=1e-4, help="RK4 step in s (default 1e-4)")
     pp.add_argument("--T", type=_positive(), default=3.0, help="duration in s (default 3)")
     pp.add_argument("--p-hat0-scale", type=_positive(), default=1.0, help="P_hat(0) = scale * P (default 1)")
-    pp.add_argument("--filter-init", choices=["bumpless", "zero"], default="bumpless")
+    pp.add_argument("--filter-init", choices=["bumpless", "zero"], default="bumpless",
+                    help="start of the differential filters (default bumpless; docs/fidelity.md)")
     pp.add_argument("--quiet", action="store_true", help="print only the table")
 
     sub.add_parser("scenarios", help="list the packaged scenarios")
@@ -84,20 +135,21 @@ def build_parser() -> argparse.ArgumentParser:
     pw.add_argument("--dask", default=None, metavar="ADDRESS", help="run on this Dask scheduler")
     pw.add_argument("--chunk", type=_positive(int), default=16, help="runs per compiled batch call")
     pw.add_argument("--dt", type=_positive(), default=None, help="one RK4 step for every run")
-    pw.add_argument("--quiet", action="store_true")
+    pw.add_argument("--quiet", action="store_true", help="no progress bar")
 
     pl = sub.add_parser("plot", help="draw a sweep: stability map or metric against parameter")
-    pl.add_argument("parquet")
+    pl.add_argument("parquet", help="the Parquet file a sweep wrote")
     pl.add_argument("--out", default=None, help="PNG (default: next to the Parquet file)")
-    pl.add_argument("--metric", default="rms[all]")
+    pl.add_argument("--metric", default="rms[all]",
+                    help="the column that colours the map, e.g. rms[1], max_torque[2] (default rms[all])")
     pl.add_argument("--x", default=None, help="swept key on the x axis")
     pl.add_argument("--y", default=None, help="swept key on the y axis")
 
     from ..studies.catalogue import study_names
     pt = sub.add_parser("study", help="run a packaged study (sweep + figure + findings)")
     pt.add_argument("name", help=f"{', '.join(study_names())} (or 'list')")
-    pt.add_argument("--out", default="results/studies", help="output folder")
-    pt.add_argument("--dask", default=None, metavar="ADDRESS")
+    pt.add_argument("--out", default="results/studies", help="output folder (default results/studies)")
+    pt.add_argument("--dask", default=None, metavar="ADDRESS", help="run on this Dask scheduler")
 
     pm = sub.add_parser("compare", help="every registered controller over a scenario set: league table and HTML page")
     pm.add_argument("--controllers", default=None, help="comma list (default: every registered controller)")
@@ -110,32 +162,35 @@ def build_parser() -> argparse.ArgumentParser:
 
     pc = sub.add_parser("check", help="the paper's stability conditions and the Floquet test for a scenario's gains")
     pc.add_argument("scenario", help="a TOML file or a packaged scenario's name")
-    pc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    pc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a key, e.g. --set controller.gains.Ks=60 (VALUE is TOML)")
     pc.add_argument("--no-floquet", action="store_true", help="only the paper's conditions")
     pc.add_argument("--controller", choices=_law_names(), default=None,
                     help="switch the scenario's controller (keeping its shared gains)")
 
     pu = sub.add_parser("tune", help="search the gains (differential evolution) subject to the Floquet test")
     pu.add_argument("scenario", help="a TOML file or a packaged scenario's name")
-    pu.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    pu.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a key before tuning, e.g. --set plant.stiffness=3000 (VALUE is TOML)")
     pu.add_argument("--out", required=True, help="output folder: tuned.toml, before_after.md, history.json")
     pu.add_argument("--budget", type=_positive(int), default=10, help="generations (default 10)")
     pu.add_argument("--popsize", type=_positive(int), default=4, help="population per parameter (default 4)")
-    pu.add_argument("--seed", type=int, default=0)
+    pu.add_argument("--seed", type=int, default=0, help="seed of the search (default 0)")
     pu.add_argument("--weight", type=_finite, default=0.1, help="weight (>= 0) of max|u|/1000 Nm in the cost")
     pu.add_argument("--margin", type=_finite, default=0.1, help="Floquet: largest modulus below 1 - margin")
     pu.add_argument("--controller", choices=_law_names(), default=None,
                     help="switch the scenario's controller (keeping its shared gains)")
-    pu.add_argument("--quiet", action="store_true")
+    pu.add_argument("--quiet", action="store_true", help="no progress output")
 
     ps = sub.add_parser("simulate", help="one closed-loop run on the section-6 arm; writes signals and metrics")
     ps.add_argument("--controller", default="ra-oftc", help=f"one of {', '.join(_law_names())} (default ra-oftc)")
     ps.add_argument("--reading", default=None, help="RA-OFTC reading: implementable (default) or paper")
     ps.add_argument("--regressor", default=None, help="improved or standard")
-    ps.add_argument("--stiffness", type=_positive(), default=1e4)
-    ps.add_argument("--dt", type=_positive(), default=1e-4)
-    ps.add_argument("--T", type=_positive(), default=3.0)
-    ps.add_argument("--no-disturbance", action="store_true")
+    ps.add_argument("--stiffness", type=_positive(), default=1e4,
+                    help="joint stiffness k in Nm/rad, K = k I (default 1e4)")
+    ps.add_argument("--dt", type=_positive(), default=1e-4, help="RK4 step in s (default 1e-4)")
+    ps.add_argument("--T", type=_positive(), default=3.0, help="duration in s (default 3)")
+    ps.add_argument("--no-disturbance", action="store_true", help="leave out the section-6 torque pulses")
     ps.add_argument("--out", required=True, help="output folder")
     return p
 
@@ -164,7 +219,7 @@ def _cmd_paper(args) -> int:
 
 def _cmd_simulate(args) -> int:
     from ..controllers.specs import controller_from_name
-    from ..metrics.table1 import table1_metrics, to_jsonable
+    from ..metrics.table1 import format_metrics, table1_metrics, to_jsonable
     from ..models import FlexibleJointPlant, two_link
     from ..report.outputs import NULL_NOTE, check_out_dir, dumps, staged
     from ..simulation import Disturbance, section6_disturbance, section6_reference, simulate
@@ -196,8 +251,7 @@ def _cmd_simulate(args) -> int:
         r.to_npz(tmp / "signals.npz")
         (tmp / "metrics.json").write_text(dumps({"settings": r.settings, "metrics": to_jsonable(m),
                                                  "null": NULL_NOTE}, indent=2))
-    for k, v in m.items():
-        print(f"{k:26s} {v}")
+    print("\n".join(format_metrics(m)))
     return 0
 
 
@@ -242,12 +296,16 @@ def _cmd_scenarios(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from ..metrics.table1 import table1_metrics
+    from ..metrics.table1 import format_metrics, table1_metrics
     from ..report.run import write_run_outputs
     from ..simulation import simulate
 
     from ..report.outputs import check_out_dir
     from ..simulation.limits import check_run, record_floats
+    if args.control_rate is not None and args.plant != "mujoco":
+        raise ValueError(f"--control-rate: only with --plant mujoco; for sampled-data control on our engine set "
+                         f"the scenario key simulation.control_rate (--set simulation.control_rate="
+                         f"{args.control_rate:g})")
     check_out_dir(args.out)
     sc = _load_with_overrides(args.scenario, args.set)
     s = sc.model.simulation
@@ -260,8 +318,7 @@ def _cmd_run(args) -> int:
                                                                       "controller": sc.controller.settings()})
     m = table1_metrics(r, sc.reference.peak_amplitude(), sc.metric_settings())
     written = write_run_outputs(sc, r, m, Path(args.out))
-    for k, v in m.items():
-        print(f"{k:26s} {v}")
+    print("\n".join(format_metrics(m)))
     print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
     return 0
 
@@ -445,6 +502,11 @@ def _main(argv) -> int:
                     "sweep": _cmd_sweep, "plot": _cmd_plot, "study": _cmd_study, "check": _cmd_check,
                     "tune": _cmd_tune, "compare": _cmd_compare}
         return commands[args.command](args)
+    except KeyboardInterrupt:
+        resumes = args.command in ("sweep", "compare", "study")
+        print("flexjoint: interrupted; " + ("rerun the same command to resume (finished runs are kept)" if resumes
+              else "nothing was written"), file=sys.stderr)
+        return EXIT_INTERRUPTED
     except DivergenceError as exc:
         print(f"flexjoint: error: {exc}", file=sys.stderr)
         return EXIT_DIVERGED

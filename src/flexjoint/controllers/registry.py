@@ -58,12 +58,12 @@ class Law:
     id: int = field(default=0)
 
     def state_names(self, n: int, n_par: int) -> list[str]:
-        """Names of the controller state's entries."""
+        """Names of the controller state's entries (P_hat[1], ...: counted from 1)."""
         out = []
         for name, size in self.state_blocks:
-            out += [f"{name}[{i}]" for i in range(size(n, n_par))]
+            out += [f"{name}[{i + 1}]" for i in range(size(n, n_par))]      # counted from 1, as the joints
         if len(out) != self.state_size(n, n_par):
-            out = [f"xc[{i}]" for i in range(self.state_size(n, n_par))]
+            out = [f"xc[{i + 1}]" for i in range(self.state_size(n, n_par))]
         return out
 
     def rates(self, lp) -> np.ndarray:

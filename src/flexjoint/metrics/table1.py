@@ -55,6 +55,29 @@ def row_to_dict(vals, codes, n) -> dict:
     return out
 
 
+#: the unit of each criterion (metric_names: 'criterion[joint]', joints counted from 1 as in the paper)
+UNITS = {"adjusting_time": "s", "overshoot": "rad", "recovery_time": "s", "max_deviation": "rad",
+         "max_torque": "Nm", "rms": "rad", "rms_as_tabulated": "rad"}
+
+
+def unit_of(name: str) -> str:
+    """The unit of metric ``name`` ('rms[1]' -> 'rad')."""
+    return UNITS.get(name.split("[", 1)[0], "")
+
+
+def format_metrics(metrics: dict, digits: int = 4) -> list[str]:
+    """One line per metric, rounded to ``digits`` significant digits, with its unit:
+    ``rms[1]                     4.982e-05 rad`` (a criterion never met: ``not met (reason)``)."""
+    lines = []
+    for k, v in metrics.items():
+        if isinstance(v, NotMet):
+            text = str(v)
+        else:
+            text = f"{float(v):.{digits}g} {unit_of(k)}".rstrip()
+        lines.append(f"{k:26s} {text}")
+    return lines
+
+
 def to_jsonable(metrics: dict) -> dict:
     """NotMet -> {"met": false, "reason": ...}; a NaN or infinite value -> {"value": null, "reason": ...};
     finite numbers stay numbers (strict JSON never holds NaN)."""

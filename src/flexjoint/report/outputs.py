@@ -9,15 +9,13 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import json
-import math
 import os
 import socket
 import shutil
 import tempfile
 from pathlib import Path
 
-import numpy as np
+from .._json import dumps, finite_json  # noqa: F401  (strict JSON lives in the core, for every floor)
 
 PREFIX = ".flexjoint-"
 #: What a null in flexjoint's JSON means (strict JSON has no NaN or Infinity).
@@ -128,22 +126,3 @@ def staged(out: Path):
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
-
-def finite_json(o, reason: str = "not a finite number"):
-    """``o`` with every NaN / infinite float replaced by None (numpy types made plain)."""
-    if isinstance(o, dict):
-        return {str(k): finite_json(v, reason) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [finite_json(v, reason) for v in o]
-    if isinstance(o, np.ndarray):
-        return finite_json(o.tolist(), reason)
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        o = o.item()
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    return o
-
-
-def dumps(doc, **kw) -> str:
-    """Strict JSON (RFC 8259): NaN and infinities become null; other objects their str()."""
-    return json.dumps(finite_json(doc), allow_nan=False, default=str, **kw)

@@ -7,16 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .._json import dumps as _strict_json
 from ..controllers.registry import get as _get_law
 from ..models.plant import plant_state_size
-
-
-def _json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    return str(o)
 
 
 class DivergenceError(RuntimeError):
@@ -32,11 +25,12 @@ class DivergenceError(RuntimeError):
 
 
 def state_names(n: int, n_par: int, law="ra-oftc") -> list[str]:
-    """Names of the plant state (q, theta, q', theta') and of ``law``'s controller state (registry name or Law)."""
+    """Names of the plant state (q, theta, q', theta') and of ``law``'s controller state (registry name or Law).
+    Entries count from 1, as the paper's joints and the metrics do: q[1] is link 1's angle."""
     law = _get_law(law) if isinstance(law, str) else law
     names = []
     for block in ("q", "theta", "qdot", "thetadot"):
-        names += [f"{block}[{i}]" for i in range(n)]
+        names += [f"{block}[{i + 1}]" for i in range(n)]
     return names + law.state_names(n, n_par)
 
 
@@ -105,33 +99,45 @@ class SimResult:
         return self.q_d - self.q
 
     def columns(self) -> dict:
-        """Every recorded signal as named 1-D columns."""
+        """Every recorded signal as named 1-D columns: t (s), the state (state_names: q[1], ..., then the
+        controller's), q_d[i] (rad), u[i] (Nm), tau_d[i] (Nm) and the law's signals name[i]; i counts from 1."""
         cols = {"t": self.t}
         for name, col in zip(state_names(self.n, self.n_par, self.law), self.x.T):
             cols[name] = col
         for i in range(self.n):
-            cols[f"q_d[{i}]"] = self.q_d[:, i]
-            cols[f"u[{i}]"] = self.u[:, i]
-            cols[f"tau_d[{i}]"] = self.tau_d[:, i]
+            cols[f"q_d[{i + 1}]"] = self.q_d[:, i]
+            cols[f"u[{i + 1}]"] = self.u[:, i]
+            cols[f"tau_d[{i + 1}]"] = self.tau_d[:, i]
         for name in self.signals:
             for i in range(self.n):
-                cols[f"{name}[{i}]"] = self.signals[name][:, i]
+                cols[f"{name}[{i + 1}]"] = self.signals[name][:, i]
         return cols
 
     def to_pandas(self):
+        """Every recorded signal as a pandas DataFrame indexed by t (s), one column per :meth:`columns` entry
+        (q[1], theta[1], ..., u[1], the law's signals; joints count from 1, as in the metrics)."""
         import pandas as pd
         return pd.DataFrame(self.columns()).set_index("t")
 
     def to_csv(self, path) -> None:
+        """Write every recorded signal to the CSV file ``path``: a header of the :meth:`columns` names (t
+        first, in s; angles in rad, torques in Nm), then one row per recorded sample."""
         cols = self.columns()
         header = ",".join(cols)
         np.savetxt(path, np.column_stack(list(cols.values())), delimiter=",", header=header, comments="")
 
     def to_npz(self, path) -> None:
+        """Write the result to the compressed NumPy file ``path`` (t, x, u, tau_d, q_d, the signals as
+        sig_NAME, the law and the settings as strict JSON); :meth:`from_npz` reads it back."""
         np.savez_compressed(path, t=self.t, x=self.x, u=self.u, tau_d=self.tau_d, q_d=self.q_d,
-                            settings=json.dumps(self.settings, default=_json_default), law=self.law,
-                            n_par=self.n_par,
+                            settings=_strict_json(self.settings), law=self.law, n_par=self.n_par,
                             **{f"sig_{k}": v for k, v in self.signals.items()})
+
+    def __repr__(self) -> str:
+        rows = len(self.t)
+        span = f"t = {self.t[0]:g} .. {self.t[-1]:g} s" if rows else "no samples"
+        return (f"SimResult({self.controller}, n = {self.n} joints, {span}, {rows} samples; signals: "
+                f"{', '.join(self.signals) or 'none'}; .to_pandas() for the data)")
 
     @classmethod
     def from_npz(cls, path) -> "SimResult":

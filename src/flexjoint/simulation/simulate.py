@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._errors import ArgumentTypeError
 from ..controllers.registry import law_of
 from .disturbance import Disturbance
 from .._jit import call_with_dims
@@ -13,6 +14,17 @@ from .result import DivergenceError, SimResult, state_names
 
 #: Any state beyond this magnitude counts as a blow-up (rad, rad/s, Nm estimates).
 BLOWUP = 1.0e6
+
+
+def real_number(name: str, v, unit: str, none_ok: bool = False):
+    """``v`` as a float when it is a real number (int, float or a numpy scalar of those), else an
+    ArgumentTypeError naming ``name`` (a string, a bool, a complex is not a number)."""
+    if v is None and none_ok:
+        return None
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise ArgumentTypeError(f"{name}: must be a real number{' in ' + unit if unit else ''}, got "
+                                f"{type(v).__name__} {v!r}")
+    return float(v)
 
 
 def plant_segments(plant, plant_changes, bounds) -> np.ndarray:
@@ -50,8 +62,30 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     the true plant (model error on the plant side otherwise).
     physics: ``ours`` (this engine) or ``mujoco`` (MuJoCo's plant, the controller sampled at
     ``control_rate`` Hz, default 10 kHz, torque held; dt is MuJoCo's timestep: simulation/mujoco_plant.py).
-    Raises :class:`DivergenceError` on blow-up.
+    Raises :class:`DivergenceError` on blow-up; a wrong type raises an ArgumentTypeError (a TypeError and a
+    ValueError) naming the argument, before anything runs.
     """
+    T = real_number("T", T, "s")
+    dt = real_number("dt", dt, "s", none_ok=True)
+    control_rate = real_number("control_rate", control_rate, "Hz", none_ok=True)
+    blowup = real_number("blowup", blowup, "")
+    rtol = real_number("rtol", rtol, "")
+    if isinstance(record_every, (bool, np.bool_)) or not isinstance(record_every, (int, float, np.integer,
+                                                                                    np.floating)):
+        raise ArgumentTypeError(f"record_every: must be a positive integer, got {type(record_every).__name__} "
+                                f"{record_every!r}")
+    from ..controllers.registry import law_of_spec
+    from ..models.plant import FlexibleJointPlant
+    if not isinstance(plant, FlexibleJointPlant):
+        raise ArgumentTypeError(f"plant: must be a FlexibleJointPlant, got {type(plant).__name__}")
+    law_of_spec(controller)                     # a registered law's parameters, or a one-line ValueError
+    if not hasattr(reference, "kernel"):
+        raise ArgumentTypeError(f"reference: must be a reference of flexjoint.simulation (section6_reference(), "
+                                f"SumOfSines, Quintic, SampledReference), got {type(reference).__name__}")
+    if disturbance is not None and not isinstance(disturbance, Disturbance):
+        raise ArgumentTypeError(f"disturbance: must be a Disturbance or None, got {type(disturbance).__name__}")
+    if not isinstance(physics, str):
+        raise ArgumentTypeError(f"physics: must be 'ours' or 'mujoco', got {type(physics).__name__} {physics!r}")
     if physics != "ours" or control_rate is not None:
         from .mujoco_plant import simulate_physics
         return simulate_physics(physics, control_rate, plant, controller, reference, disturbance, T=T, dt=dt, x0=x0,

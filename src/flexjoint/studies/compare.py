@@ -347,6 +347,9 @@ def run_compare(out, *, controllers=None, scenarios=None, T: float = 3.0, dask_a
                     new += len(rows)
                     bar.update(len(rows))
             df = _consolidate(parts, pq)
+    except KeyboardInterrupt:
+        bar.leave = False             # Ctrl-C: the CLI's one line, not a frozen bar above it
+        raise
     finally:
         bar.close()
         if own_client:

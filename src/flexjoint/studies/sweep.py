@@ -560,6 +560,9 @@ def run_sweep(spec: SweepSpec, out, *, chunk: int = 16, dask_address: str | None
                     _consolidate(parts, out)
                     bar.update(len(rows))
             return _consolidate(parts, out)
+    except KeyboardInterrupt:
+        bar.leave = False             # Ctrl-C: the CLI's one line, not a frozen bar above it
+        raise
     finally:
         bar.close()
         if own_client:
