@@ -24,6 +24,10 @@ from .rigid import rigid_Cv, rigid_G, rigid_M, rigid_potential, rigid_trig, trig
 from .two_link import RigidModel
 
 
+#: a rest state whose springs are wound beyond this (rad) is refused: the engines' blow-up limit
+REST_LIMIT = 1.0e6
+
+
 @register_jitable
 def plant_state_size(n: int) -> int:
     """Entries of the plant state x = (q, theta, q', theta'): the plant owns this number (4 n)."""
@@ -95,12 +99,21 @@ class FlexibleJointPlant:
         return replace(self, K=tuple(np.broadcast_to(np.asarray(k, float), (self.n,))))
 
     def rest_state(self, q0) -> np.ndarray:
-        """State at rest held against gravity: theta = q + K^-1 G(q) (docs/fidelity.md, 'Plant and section-6 model')."""
+        """State at rest held against gravity: theta = q + K^-1 G(q) (docs/fidelity.md, 'Plant and section-6 model').
+
+        Joints too soft to hold the arm (a spring wound beyond REST_LIMIT rad, e.g. stiffness 1e-300) are
+        refused with a ValueError naming plant.stiffness."""
         q0 = np.asarray(q0, float)
         G = self.rigid.G(q0)
         x = np.zeros(4 * self.n)
         x[: self.n] = q0
-        x[self.n: 2 * self.n] = q0 + G / np.asarray(self.K)
+        wound = G / np.asarray(self.K)                                   # eq. (1) at rest: K (theta - q) = G
+        if not np.all(np.abs(wound) < REST_LIMIT):
+            i = int(np.argmax(np.where(np.isfinite(wound), np.abs(wound), np.inf)))
+            raise ValueError(f"plant.stiffness: {self.K[i]:g} Nm/rad cannot hold the arm against gravity: at rest "
+                             f"joint {i + 1}'s spring is wound by theta - q = G / K = {wound[i]:.3g} rad (beyond "
+                             f"{REST_LIMIT:g} rad, the blow-up limit); raise plant.stiffness")
+        x[self.n: 2 * self.n] = q0 + wound
         return x
 
     def rhs(self, x, u, tau_d=None) -> np.ndarray:

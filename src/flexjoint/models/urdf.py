@@ -26,6 +26,7 @@ names it; joints named in ``locked`` are first removed by
 """
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -41,11 +42,30 @@ _REVOLUTE = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "
              "JointModelRevoluteUnaligned": None}
 
 
+#: Pinocchio joint families by name prefix, for a model that did not come from a URDF
+_PIN_KINDS = {"RUB": "continuous (unbounded revolute)", "PlanarUnaligned": "planar", "Planar": "planar",
+              "P": "prismatic", "FreeFlyer": "floating", "Spherical": "spherical", "Translation": "translation",
+              "Composite": "composite", "Mimic": "mimic"}
+
+
+def _pin_family(kind: str) -> str:
+    k = kind.removeprefix("JointModel")
+    for prefix in sorted(_PIN_KINDS, key=len, reverse=True):
+        if k.startswith(prefix):
+            return prefix
+    return k
+
+
+#: how to install the robots extra, in a checkout (the README's way) or from a package index
+ROBOTS_EXTRA = ("install the robots extra: .venv/bin/pip install -e '.[robots]' in the flexjoint checkout "
+                "(pip install 'flexjoint[robots]' where flexjoint comes from a package index)")
+
+
 def _pin():
     try:
         import pinocchio as pin
     except ImportError as exc:                      # pragma: no cover - depends on the environment
-        raise ImportError("reading a URDF needs Pinocchio: pip install 'flexjoint[robots]'") from exc
+        raise ImportError(f"reading a URDF needs Pinocchio: {ROBOTS_EXTRA}") from exc
     return pin
 
 
@@ -224,8 +244,9 @@ class ArmModel:
 
     # ---- construction -------------------------------------------------------------------------
     @classmethod
-    def from_pinocchio(cls, model, name: str | None = None) -> "ArmModel":
-        """Pack a ``pinocchio.Model`` whose joints are all revolute (else a one-line ValueError naming the joint)."""
+    def from_pinocchio(cls, model, name: str | None = None, urdf_types: dict | None = None) -> "ArmModel":
+        """Pack a ``pinocchio.Model`` whose joints are all revolute (else a one-line ValueError naming the joint
+        and its type: the URDF's own, from ``urdf_types`` {joint name: URDF type}, when the model came from one)."""
         names = [str(s) for s in model.names]
         n = model.njoints - 1
         if n < 1:
@@ -235,9 +256,10 @@ class ArmModel:
             jm = model.joints[j]
             kind = jm.shortname()
             if kind not in _REVOLUTE:
-                what = ("a continuous (unbounded revolute)" if kind.startswith("JointModelRUB") else
-                        "a prismatic" if kind.startswith("JointModelP") else f"a {kind}")
-                raise ValueError(f"joint {names[j]!r} is {what} joint ({kind}): only revolute joints are supported; "
+                utype = (urdf_types or {}).get(names[j])
+                what = (f'a {utype} joint (URDF type="{utype}")' if utype else
+                        f"a {_PIN_KINDS.get(_pin_family(kind), kind)} joint (Pinocchio's {kind})")
+                raise ValueError(f"joint {names[j]!r} is {what}: only revolute joints are supported; "
                                  f"lock it (locked=) or change the URDF")
             axis = _REVOLUTE[kind]
             if axis is None:
@@ -292,29 +314,203 @@ def _v(x, n) -> np.ndarray:
     return x
 
 
-def pinocchio_model(path, locked=(), gravity: float = 9.81):
-    """The ``pinocchio.Model`` of the URDF at ``path``, the joints named in ``locked`` removed
-    (``pin.buildReducedModel`` at the neutral configuration), gravity (0, 0, -gravity)."""
+# ---- the URDF checked before Pinocchio reads it ------------------------------------------------------------
+#: URDF joint types (the URDF specification's)
+URDF_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+#: the numeric attributes of each URDF element: (attribute, entries); every one must be finite
+_NUMERIC = {"origin": (("xyz", 3), ("rpy", 3)), "mass": (("value", 1),),
+            "inertia": tuple((k, 1) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")),
+            "axis": (("xyz", 3),), "limit": (("lower", 1), ("upper", 1), ("effort", 1), ("velocity", 1)),
+            "dynamics": (("damping", 1), ("friction", 1)), "calibration": (("rising", 1), ("falling", 1)),
+            "safety_controller": (("soft_lower_limit", 1), ("soft_upper_limit", 1), ("k_position", 1),
+                                  ("k_velocity", 1)),
+            "mimic": (("multiplier", 1), ("offset", 1)), "box": (("size", 3),), "cylinder": (("radius", 1),
+                                                                                          ("length", 1)),
+            "sphere": (("radius", 1),), "mesh": (("scale", 3),)}
+
+
+def _numbers(text, k: int, where: str, attr: str) -> np.ndarray:
+    parts = str(text).split()
+    try:
+        v = np.array([float(x) for x in parts])
+    except ValueError:
+        raise ValueError(f"{where}: {attr}=\"{text}\" is not {k} number{'s' if k > 1 else ''}") from None
+    if v.size != k:
+        raise ValueError(f"{where}: {attr}=\"{text}\" needs {k} number{'s' if k > 1 else ''}, has {v.size}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"{where}: {attr}=\"{text}\" is not finite")
+    return v
+
+
+def check_urdf(path) -> dict:
+    """Read and check the URDF at ``path`` before Pinocchio does (whose parser writes C++ diagnostics and
+    accepts impossible bodies); returns {joint name: URDF joint type}.
+
+    Refused with one line naming the file and the link or joint: a file that is not well-formed XML (empty,
+    binary, truncated), a root that is not <robot>, a duplicate or unknown link, an unknown joint type, any
+    numeric attribute that is not finite (NaN in an origin, mass="nan"), a negative mass, a zero mass with a
+    non-zero inertia, an inertia tensor that is not positive semi-definite or whose principal moments break
+    the triangle inequality (I1 + I2 >= I3), a zero joint axis, a limit with lower > upper or a negative
+    effort or velocity."""
+    import xml.etree.ElementTree as ET
+    path = Path(path)
+    name = path.name
+    raw = path.read_bytes()
+    if not raw.strip():
+        raise ValueError(f"urdf: {name} is empty")
+    try:
+        root = ET.fromstring(raw)
+    except ET.ParseError as exc:
+        raise ValueError(f"urdf: {name} is not well-formed XML ({exc}); is it a URDF file?") from None
+    if root.tag != "robot":
+        raise ValueError(f"urdf: {name}: the root element is <{root.tag}>, a URDF's is <robot>")
+    links: dict = {}
+    for el in root.findall("link"):
+        ln = el.get("name")
+        if not ln:
+            raise ValueError(f"urdf: {name}: a <link> has no name")
+        if ln in links:
+            raise ValueError(f"urdf: {name}: link {ln!r} is defined twice")
+        links[ln] = el
+    for kind in ("link", "joint"):
+        for el in root.findall(kind):
+            where = f"urdf: {name}: {kind} {el.get('name')!r}"
+            for sub in el.iter():
+                for attr, k in _NUMERIC.get(sub.tag, ()):
+                    if sub.get(attr) is not None:
+                        _numbers(sub.get(attr), k, f"{where}, <{sub.tag}>", attr)
+    for ln, el in links.items():
+        inertial = el.find("inertial")
+        if inertial is None:
+            continue
+        where = f"urdf: {name}: link {ln!r}"
+        mass_el = inertial.find("mass")
+        m = float(mass_el.get("value", "0")) if mass_el is not None else 0.0
+        ie = inertial.find("inertia")
+        vals = {k: float(ie.get(k, "0")) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")} if ie is not None else {}
+        inertia = np.array([[vals.get("ixx", 0.0), vals.get("ixy", 0.0), vals.get("ixz", 0.0)],
+                            [vals.get("ixy", 0.0), vals.get("iyy", 0.0), vals.get("iyz", 0.0)],
+                            [vals.get("ixz", 0.0), vals.get("iyz", 0.0), vals.get("izz", 0.0)]])
+        if m < 0:
+            raise ValueError(f"{where}: mass {m:g} kg is negative; a mass is >= 0")
+        if m == 0 and np.any(inertia != 0):
+            raise ValueError(f"{where}: mass 0 with a non-zero inertia; give the link its mass or a zero inertia")
+        pm = np.linalg.eigvalsh(inertia)                                   # principal moments, ascending
+        tol = 1e-9 * max(float(np.abs(pm).sum()), 1e-300)
+        if pm[0] < -tol:
+            raise ValueError(f"{where}: the inertia tensor is not positive definite (principal moments "
+                             f"{', '.join(f'{v:.4g}' for v in pm)} kg m^2)")
+        if pm[0] + pm[1] < pm[2] - tol:
+            raise ValueError(f"{where}: the inertia tensor breaks the triangle inequality I1 + I2 >= I3 "
+                             f"(principal moments {', '.join(f'{v:.4g}' for v in pm)} kg m^2): no body has it")
+    types = {}
+    for el in root.findall("joint"):
+        jn, jt = el.get("name"), el.get("type")
+        where = f"urdf: {name}: joint {jn!r}"
+        if not jn:
+            raise ValueError(f"urdf: {name}: a <joint> has no name")
+        if jt not in URDF_JOINT_TYPES:
+            raise ValueError(f"{where}: type={jt!r} is not a URDF joint type ({', '.join(URDF_JOINT_TYPES)})")
+        for end in ("parent", "child"):
+            e = el.find(end)
+            if e is None or e.get("link") not in links:
+                raise ValueError(f"{where}: its <{end}> link {None if e is None else e.get('link')!r} is not a "
+                                 f"link of the file")
+        ax = el.find("axis")
+        if ax is not None and jt in ("revolute", "continuous", "prismatic", "planar"):
+            a = _numbers(ax.get("xyz", "1 0 0"), 3, f"{where}, <axis>", "xyz")
+            if not np.linalg.norm(a) > 1e-12:
+                raise ValueError(f"{where}: the axis xyz=\"{ax.get('xyz')}\" is zero; give its direction")
+        lim = el.find("limit")
+        if lim is not None:
+            lo, hi = float(lim.get("lower", "0")), float(lim.get("upper", "0"))
+            if jt in ("revolute", "prismatic") and lo > hi:
+                raise ValueError(f"{where}: limit lower = {lo:g} is above upper = {hi:g}")
+            for attr in ("effort", "velocity"):
+                if float(lim.get(attr, "0")) < 0:
+                    raise ValueError(f"{where}: limit {attr} = {float(lim.get(attr)):g} is negative")
+        types[jn] = jt
+    return types
+
+
+@contextlib.contextmanager
+def _quiet_stderr():
+    """Pinocchio's URDF parser (C++) writes to file descriptor 2; its words are ours to say, in one line."""
+    import os
+    import sys
+    try:
+        sys.stderr.flush()
+        fd = os.dup(2)
+    except (OSError, ValueError):               # no real stderr (an embedding program): nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        os.dup2(fd, 2)
+        os.close(fd)
+
+
+def pinocchio_model(path, locked=(), gravity: float = 9.81, types: dict | None = None):
+    """The ``pinocchio.Model`` of the URDF at ``path`` (checked first: :func:`check_urdf`), the joints named in
+    ``locked`` removed (``pin.buildReducedModel`` at the neutral configuration), gravity (0, 0, -gravity).
+    ``types``: filled with the URDF's joint types by name."""
     pin = _pin()
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"urdf: no such file {str(path)!r}")
     if not (np.isfinite(gravity) and gravity >= 0):
         raise ValueError(f"gravity: must be a finite magnitude >= 0 in m/s^2, got {gravity}")
-    model = pin.buildModelFromUrdf(str(path))
+    found = check_urdf(path)
+    if types is not None:
+        types.update(found)
+    try:
+        with _quiet_stderr():
+            model = pin.buildModelFromUrdf(str(path))
+    except Exception as exc:                    # Pinocchio raises plain exceptions (RuntimeError, ValueError)
+        why = str(exc).strip().splitlines()[0][:120] if str(exc).strip() else type(exc).__name__
+        raise ValueError(f"urdf: {path.name} is not a URDF that Pinocchio reads ({why})") from None
     locked = tuple(locked)
     if locked:
         missing = [j for j in locked if not model.existJointName(j)]
         if missing:
             raise ValueError(f"locked: no joint named {missing[0]!r} in {path.name}")
         ids = [model.getJointId(j) for j in locked]
-        model = pin.buildReducedModel(model, ids, pin.neutral(model))
+        with _quiet_stderr():
+            model = pin.buildReducedModel(model, ids, pin.neutral(model))
     model.gravity.linear = np.array([0.0, 0.0, -float(gravity)])
     return model
 
 
+def _check_moving_inertia(model, path_name: str) -> None:
+    """M(q) at the neutral configuration must be positive definite: every joint moves some inertia."""
+    pin = _pin()
+    data = model.createData()
+    M = np.asarray(pin.crba(model, data, pin.neutral(model)))
+    M = 0.5 * (M + M.T)
+    d = np.diag(M)
+    scale = max(float(np.abs(d).max()), 1e-300)
+    names = [str(s) for s in model.names]
+    for i, v in enumerate(d):
+        if not v > 1e-12 * scale:
+            raise ValueError(f"urdf: {path_name}: joint {names[i + 1]!r} moves no inertia (its child link and "
+                             "everything beyond it are massless): M(q) is singular; give that link a mass and an "
+                             "inertia, or lock the joint")
+    ev = np.linalg.eigvalsh(M)
+    if not ev[0] > 1e-12 * ev[-1]:
+        raise ValueError(f"urdf: {path_name}: the arm's inertia matrix M(q) is singular at q = 0 (smallest "
+                         f"eigenvalue {ev[0]:.3g}): two joints move the same massless body")
+
+
 def load_urdf(path, locked=(), gravity: float = 9.81, name: str | None = None) -> ArmModel:
     """The ``ArmModel`` of the URDF at ``path`` (revolute joints; ``locked`` joints removed, e.g. a
-    gripper's fingers), with gravity (0, 0, -gravity) in the base frame (URDF: z up)."""
-    model = pinocchio_model(path, locked, gravity)
-    return ArmModel.from_pinocchio(model, name or Path(path).stem)
+    gripper's fingers), with gravity (0, 0, -gravity) in the base frame (URDF: z up).  The file is checked
+    first (:func:`check_urdf`): an impossible body, a NaN, a zero axis, a malformed file are refused with
+    one line naming the link or the joint, and Pinocchio's own diagnostics are silenced."""
+    types: dict = {}
+    model = pinocchio_model(path, locked, gravity, types)
+    if all(model.joints[j].shortname() in _REVOLUTE for j in range(1, model.njoints)):
+        _check_moving_inertia(model, Path(path).name)       # (a joint of another type is named just below)
+    return ArmModel.from_pinocchio(model, name or Path(path).stem, urdf_types=types)

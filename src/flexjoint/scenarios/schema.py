@@ -490,6 +490,10 @@ def _vec(label, v, n):
     return arr
 
 
+class _Unsized(Exception):
+    """A section sized by the robot's n, skipped because the robot did not load (its problem is reported)."""
+
+
 class _Problems:
     """Collects the problems of one scenario: each section runs on, so that a file's problems come at once."""
 
@@ -500,6 +504,8 @@ class _Problems:
     def section(self):
         try:
             yield
+        except _Unsized:
+            pass
         except ScenarioError as exc:
             self.lines += [ln for ln in exc.problems if ln not in self.lines]
         except (ValueError, FileNotFoundError, OSError) as exc:
@@ -638,6 +644,7 @@ def _urdf_robot(pm, base_dir) -> _Robot:
             raise ScenarioError(f"plant.robot.urdf: {str(exc).splitlines()[0]}") from None
         except ValueError as exc:
             msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            msg = msg.removeprefix("urdf: ")
             key = "plant.robot.locked" if msg.startswith("locked:") else "plant.robot.urdf"
             raise ScenarioError(f"{key}: {msg.split(': ', 1)[1] if msg.startswith('locked:') else msg}"
                                 ) from None
@@ -665,6 +672,37 @@ def _urdf_robot(pm, base_dir) -> _Robot:
     return _Robot(arm, tuple(float(v) for v in Jv), tuple(float(v) for v in Kv), bool(base))
 
 
+def _later_problems(data: dict, err: ValidationError, source, base_dir) -> list[str]:
+    """The problems that the checks after the key and type checks find, so that a file's problems come at once
+    (a bad gain with an unknown key): the scenario is built again without every key that failed, and the lines
+    that do not name a removed key are kept.  Nothing when a required key is missing or plant.robot failed
+    (the keys sized by the robot's n would then be judged for another robot)."""
+    removed = []
+    fixed = copy.deepcopy(data)
+    for e in err.errors():
+        if e["type"] == "missing":
+            return []
+        loc = []
+        for p in _loc(e):
+            if isinstance(p, int):
+                break
+            loc.append(str(p))
+        if not loc or loc[:2] == ["plant", "robot"]:
+            return []
+        cur = fixed
+        for p in loc[:-1]:
+            cur = cur.get(p) if isinstance(cur, dict) else None
+        if not isinstance(cur, dict):
+            return []
+        cur.pop(loc[-1], None)
+        removed.append(".".join(loc))
+    try:
+        build(fixed, source, base_dir)
+    except ScenarioError as exc:
+        return [ln for ln in exc.problems if not any(ln.startswith(r) for r in removed)]
+    return []
+
+
 def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> Scenario:
     """Validate a scenario dict and build its objects; raises ScenarioError (one line per problem)."""
     from ..models.plant import FlexibleJointPlant
@@ -677,9 +715,11 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
     try:
         m = ScenarioModel.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(all_lines(exc)) from None
+        raise ScenarioError(all_lines(exc) + _later_problems(data, exc, source, base_dir)) from None
     bad = _Problems()
     n = 2                                   # the two-link arm, unless plant.robot names another
+    # a URDF robot that cannot be loaded leaves n unknown: the keys sized by n are then not checked (their
+    # lines would be sized for the two-link arm, not for the robot the file names)
     rigid = plant = spec = ref = dist = x0 = sampled = nominal = None
     changes = []
     pm = m.plant
@@ -702,6 +742,7 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
         plant = FlexibleJointPlant(rigid, K=K,
                                    damping=pm.damping, motor_viscous=pm.motor_viscous,
                                    motor_coulomb=pm.motor_coulomb, coulomb_velocity=pm.coulomb_velocity)
+    sized = not (urdf and robot is None)    # n is known: the robot loaded (or is the two-link arm)
     for i, ch in enumerate(pm.changes):
         with bad.section():
             lab = f"plant.changes[{i}]"
@@ -743,7 +784,9 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
     # reference
     r = m.reference
     with bad.section():
-        if isinstance(r, SinesModel):
+        if not sized:
+            pass
+        elif isinstance(r, SinesModel):
             def grid(label, v):
                 a = np.asarray(v, float)
                 if a.ndim == 0:
@@ -779,6 +822,8 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
     # disturbance
     d = m.disturbance
     with bad.section():
+        if not sized:
+            raise _Unsized
         pulses = [Pulse(p.t_on, p.t_off, tuple(_vec(f"disturbance.pulses[{i}].amplitude", p.amplitude, n)))
                   for i, p in enumerate(d.pulses)]
         big = 1e300
@@ -818,7 +863,7 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
             if not c.P_hat0_scale > 0:
                 raise ScenarioError(f"controller.P_hat0_scale: must be positive, got {c.P_hat0_scale:g}")
             if rigid is None:
-                raise ScenarioError("controller.P_hat0_scale: needs a valid plant (see the plant.* problems)")
+                raise _Unsized                   # the plant's own problem is reported
             kw["P_hat0"] = tuple(np.asarray(rigid.P, float) * c.P_hat0_scale)
         spec = _controller_spec(c, kw)
         if plant is not None:
@@ -842,6 +887,8 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
     # initial state
     ini = m.initial
     with bad.section():
+        if not sized:
+            raise _Unsized
         q0 = _vec("initial.q", ini.q, n)
         qd0 = _vec("initial.qdot", ini.qdot, n)
         th0 = None
@@ -883,8 +930,9 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
                     raise ScenarioError(f"actuators.{k}: must be a number (inf for no limit), got nan")
             sens = Sensors(**m.sensors.model_dump()) if m.sensors else Sensors()
             acts = Actuators(**acts_data)
-            sens.pack(n)
-            acts.pack(n)
+            if sized:
+                sens.pack(n)
+                acts.pack(n)
             sampled = Sampled(s.control_rate, s.delay, sens, acts, s.discretisation)
             if s.dt is None:
                 raise ScenarioError("simulation.dt: sampled-data control needs the plant step set "

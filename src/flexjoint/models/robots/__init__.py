@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..urdf import ArmModel, load_urdf
+from ..urdf import ROBOTS_EXTRA, ArmModel, load_urdf
 
 ROBOTS_DIR = Path(__file__).resolve().parent
 TWO_LINK_URDF = ROBOTS_DIR / "two_link.urdf"
@@ -116,7 +116,7 @@ def panda_urdf() -> Path:
     try:
         dist = metadata.distribution("example-robot-data")
     except metadata.PackageNotFoundError:
-        raise ImportError("the Panda needs example-robot-data: pip install 'flexjoint[robots]'") from None
+        raise ImportError(f"the Panda needs example-robot-data: {ROBOTS_EXTRA}") from None
     for f in dist.files or ():
         if str(f).replace("\\", "/").endswith("robots/panda_description/urdf/panda.urdf"):
             return Path(dist.locate_file(f))

@@ -1,0 +1,434 @@
+"""Hostile inputs, round two, and a newcomer's first hour: impossible robots refused at load in one line that
+names the link or the joint (and nothing of Pinocchio's C++ on stderr), a failed call that leaves every object
+bit-identical to a twin that never saw it, strict types, strict JSON, Ctrl-C as one line and exit 130, a
+refusal before any work for runs too large, and the command line's help and "did you mean".
+
+Cheap by design: the URDF checks run before any compilation, the Controller checks reuse the compiled
+RA-OFTC step of the paper's arm, the CLI checks are refused before anything runs."""
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexjoint import RAC, RAOFTC, Controller, FlexibleJointPlant, SimResult, simulate, two_link
+from flexjoint.cli.main import build_parser, main
+from flexjoint.scenarios.schema import ScenarioError, build, packaged_data, set_path
+from flexjoint.simulation import section6_reference
+
+PLANT = FlexibleJointPlant(two_link(), K=1e4)
+REF = section6_reference()
+
+
+@pytest.fixture(autouse=True)
+def _in_tmp(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+
+
+def cli(capsys, *args):
+    try:
+        rc = main([str(a) for a in args])
+    except SystemExit as exc:
+        rc = exc.code
+    out, err = capsys.readouterr()
+    shown = [ln.split("\r")[-1] for ln in err.split("\n")]      # what a terminal shows: a bar redraws with \r
+    return rc, out, [ln for ln in shown if ln.strip()]
+
+
+# ---- URDF robots: refused at load, one line naming the link or joint ----------------------------------------
+URDF = """<?xml version="1.0"?>
+<robot name="r">
+  <link name="base"/>
+  <joint name="j1" type="{jt}">
+    <parent link="base"/><child link="l1"/>
+    <origin xyz="{oxyz}" rpy="0 0 0"/>
+    <axis xyz="{axis}"/>
+    <limit lower="{lo}" upper="3" effort="100" velocity="{vel}"/>
+  </joint>
+  <link name="l1">
+    <inertial>
+      <origin xyz="0.5 0 0" rpy="0 0 0"/>
+      <mass value="{m}"/>
+      <inertia ixx="{ixx}" ixy="{ixy}" ixz="0" iyy="{iyy}" iyz="0" izz="{izz}"/>
+    </inertial>
+  </link>
+</robot>
+"""
+
+
+def urdf_text(jt="revolute", oxyz="0 0 0", axis="0 -1 0", m="1.0", ixx="0.1", ixy="0", iyy="0.1", izz="0.1",
+              lo="-3", vel="10"):
+    return URDF.format(jt=jt, oxyz=oxyz, axis=axis, m=m, ixx=ixx, ixy=ixy, iyy=iyy, izz=izz, lo=lo, vel=vel)
+
+
+BAD_URDFS = [
+    (dict(ixx="-0.1"), r"link 'l1': the inertia tensor is not positive definite"),
+    (dict(ixy="0.5"), r"link 'l1': the inertia tensor is not positive definite"),
+    (dict(ixx="0.01", iyy="0.01", izz="0.1"), r"link 'l1': the inertia tensor breaks the triangle inequality"),
+    (dict(m="0"), r"link 'l1': mass 0 with a non-zero inertia"),
+    (dict(m="0", ixx="0", iyy="0", izz="0"), r"joint 'j1' moves no inertia"),
+    (dict(m="-1"), r"link 'l1': mass -1 kg is negative"),
+    (dict(m="nan"), r"link 'l1', <mass>: value=\"nan\" is not finite"),
+    (dict(axis="0 0 0"), r"joint 'j1': the axis xyz=\"0 0 0\" is zero"),
+    (dict(axis="nan 0 1"), r"joint 'j1', <axis>: xyz=\"nan 0 1\" is not finite"),
+    (dict(oxyz="nan 0 0"), r"joint 'j1', <origin>: xyz=\"nan 0 0\" is not finite"),
+    (dict(lo="5"), r"joint 'j1': limit lower = 5 is above upper = 3"),
+    (dict(vel="-1"), r"joint 'j1': limit velocity = -1 is negative"),
+    (dict(jt="planar"), r"joint 'j1' is a planar joint \(URDF type=\"planar\"\)"),
+    (dict(jt="continuous"), r"joint 'j1' is a continuous joint \(URDF type=\"continuous\"\)"),
+    (dict(jt="prismatic"), r"joint 'j1' is a prismatic joint \(URDF type=\"prismatic\"\)"),
+    (dict(jt="hinge"), r"joint 'j1': type='hinge' is not a URDF joint type"),
+]
+MALFORMED = [(b"", "r.urdf is empty"), (b"hello world", "r.urdf is not well-formed XML"),
+             (bytes(range(256)), "r.urdf is not well-formed XML"),
+             (urdf_text().encode()[:200], "r.urdf is not well-formed XML"),
+             (b"<?xml version='1.0'?><model/>", "the root element is <model>, a URDF's is <robot>")]
+
+
+def _robot_scenario(tmp_path, text: bytes) -> Path:
+    (tmp_path / "r.urdf").write_bytes(text)
+    f = tmp_path / "s.toml"
+    f.write_text('[plant]\nrobot = { urdf = "r.urdf" }\n[reference]\nkind = "sines"\namplitude = 0.1\n'
+                 'omega = 1.0\n[simulation]\nT = 0.05\n')
+    return f
+
+
+@pytest.mark.parametrize("edit, needle", BAD_URDFS + [(text, re.escape(n)) for text, n in MALFORMED])
+def test_impossible_or_malformed_urdf_is_one_line_and_no_cpp_output(tmp_path, capfd, edit, needle):
+    pytest.importorskip("pinocchio")
+    text = urdf_text(**edit).encode() if isinstance(edit, dict) else edit
+    f = _robot_scenario(tmp_path, text)
+    rc = main(["run", str(f), "--out", str(tmp_path / "out")])
+    out, err = capfd.readouterr()                        # file descriptors: Pinocchio's C++ would show here
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1, err
+    assert lines[0].startswith("flexjoint: error: plant.robot.urdf: ") and re.search(needle, lines[0]), lines
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_good_urdf_loads_and_the_python_api_refuses_the_same(tmp_path):
+    pytest.importorskip("pinocchio")
+    from flexjoint.models.urdf import load_urdf
+    (tmp_path / "ok.urdf").write_text(urdf_text())
+    assert load_urdf(tmp_path / "ok.urdf").n == 1
+    (tmp_path / "bad.urdf").write_text(urdf_text(m="-2"))
+    with pytest.raises(ValueError, match=r"^urdf: bad.urdf: link 'l1': mass -2 kg is negative"):
+        load_urdf(tmp_path / "bad.urdf")
+
+
+# ---- scenarios: the right line only, every problem at once ------------------------------------------------
+@pytest.mark.parametrize("robot, needle", [
+    ({"urdf": "nope.urdf"}, "plant.robot.urdf: no such file"),
+    ({"urdf": "THREE", "locked": ["elbow"]}, "plant.robot.locked: no joint named 'elbow'"),
+])
+def test_a_robot_problem_is_the_only_line(tmp_path, robot, needle):
+    pytest.importorskip("pinocchio")
+    from flexjoint.models.robots import THREE_LINK_URDF
+    data = packaged_data("three-link-tracking")              # its vectors have 3 entries
+    robot = {k: (str(THREE_LINK_URDF) if v == "THREE" else v) for k, v in robot.items()}
+    data = set_path(set_path(data, "plant.robot", robot), "initial.q", [0.1, 0.0, 0.0])
+    with pytest.raises(ScenarioError) as ei:
+        build(data, base_dir=tmp_path)
+    assert len(ei.value.problems) == 1 and ei.value.problems[0].startswith(needle), ei.value.problems
+
+
+def test_a_missing_extra_is_one_line_with_an_install_that_works_in_a_checkout(monkeypatch):
+    import sys
+    from flexjoint.scenarios import schema
+    monkeypatch.setitem(sys.modules, "pinocchio", None)        # import pinocchio now raises ImportError
+    schema._load_arm.cache_clear()
+    schema._packaged_arm.cache_clear()
+    data = set_path(packaged_data("three-link-tracking"), "initial.q", [0.1, 0.0, 0.0])
+    with pytest.raises(ScenarioError) as ei:
+        build(data)
+    assert len(ei.value.problems) == 1, ei.value.problems
+    assert "pip install -e '.[robots]'" in ei.value.problems[0]
+    schema._packaged_arm.cache_clear()
+
+
+def test_every_problem_of_a_file_at_once_across_the_stages():
+    d = set_path(set_path(packaged_data("paper"), "plant.stiffnes", 3.0), "controller.gains.Ks", [80, -1])
+    d = set_path(d, "simulation.T", "3")
+    with pytest.raises(ScenarioError) as ei:
+        build(d)
+    p = ei.value.problems
+    assert len(p) == 3, p
+    assert p[0].startswith("plant.stiffnes: unknown key") and p[1].startswith("simulation.T: input should be")
+    assert p[2] == "controller.gains.Ks: must be positive definite, got [80, -1]"
+    # a removed key's own consequences are not reported twice; a missing required key stops after the types
+    d = set_path(packaged_data("paper"), "plant.P", [float("nan"), 0.76, 0.87, 3.04, 0.87])
+    with pytest.raises(ScenarioError) as ei:
+        build(d)
+    assert ei.value.problems == ["plant.P[0]: must be a finite number, got nan"]
+
+
+def test_a_spring_too_soft_to_hold_the_arm_is_refused_at_load(capsys, tmp_path):
+    rc, out, err = cli(capsys, "run", "paper", "--set", "plant.stiffness=1e-300", "--out", tmp_path / "x")
+    assert rc == 2 and len(err) == 1, err
+    assert err[0].startswith("flexjoint: error: plant.stiffness: 1e-300 Nm/rad cannot hold the arm against gravity")
+    assert not (tmp_path / "x").exists()
+    with pytest.raises(ValueError, match="^plant.stiffness: 1e-300 Nm/rad cannot hold"):
+        FlexibleJointPlant(two_link(), K=1e-300).rest_state(np.zeros(2))
+
+
+# ---- simulate(): strict argument types, before anything runs ----------------------------------------------
+@pytest.mark.parametrize("kw, name", [
+    (dict(control_rate="1000"), "control_rate"), (dict(control_rate=True), "control_rate"),
+    (dict(dt="1e-4"), "dt"), (dict(T="0.1"), "T"), (dict(T=1 + 2j), "T"), (dict(record_every="5"), "record_every"),
+    (dict(rtol=None), "rtol"), (dict(physics=3), "physics"),
+])
+def test_simulate_refuses_wrong_types_naming_the_argument(kw, name):
+    with pytest.raises(TypeError, match=f"^{name}: must be") as ei:
+        simulate(PLANT, RAOFTC(), REF, None, **{"T": 0.1, **kw})
+    assert isinstance(ei.value, ValueError)                   # the CLI's one line catches it too
+
+
+@pytest.mark.parametrize("args, name", [
+    ((None, RAOFTC(), REF), "plant"), ((PLANT, "ra-oftc", REF), "controller"), ((PLANT, RAOFTC(), None), "reference"),
+])
+def test_simulate_refuses_wrong_objects(args, name):
+    with pytest.raises(ValueError, match=f"^{name}: "):
+        simulate(*args, T=0.1)
+
+
+# ---- Controller: checked first, never poisoned ------------------------------------------------------------
+def fresh(spec=None, reference=REF):
+    c = Controller(spec or RAOFTC(reading="implementable"), PLANT, reference)
+    x = PLANT.rest_state(np.zeros(2))
+    kw = dict(q_d=REF(0.0)[0], q_d_dot=REF(0.0)[1], q_d_ddot=REF(0.0)[2]) if reference is None else {}
+    c.reset(0.0, x[:2], x[2:4], **kw)
+    return c, x
+
+
+def snapshot(c):
+    return c.state.copy(), c.u, {k: v.copy() for k, v in c.signals.items()}, c.t
+
+
+def same(c, snap):
+    np.testing.assert_array_equal(c.state, snap[0])
+    np.testing.assert_array_equal(c.u, snap[1])
+    for k in snap[2]:
+        np.testing.assert_array_equal(c.signals[k], snap[2][k])
+    assert c.t == snap[3]
+
+
+def twin_agrees(c, twin, t, x, **kw):
+    """The next valid call returns what the twin that never saw the bad calls returns."""
+    q = x[:2] + 1e-4
+    a = c.step(t, q, x[2:4], 1e-4, **kw).copy()
+    b = twin.step(t, q, x[2:4], 1e-4, **kw).copy()
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(c.state, twin.state)
+
+
+def test_bad_out_is_checked_first_and_names_out():
+    c, x = fresh()
+    twin, _ = fresh()
+    ro = np.zeros(2)
+    ro.flags.writeable = False
+    for out in (np.zeros(3), np.zeros((2, 1)), ro, np.zeros(2, dtype=int), np.zeros(2, dtype=np.float32), [0.0, 0.0]):
+        snap = snapshot(c)
+        with pytest.raises(ValueError, match="^out: must be a writable float64 array of shape \\(2,\\)"):
+            c.step(0.0, x[:2], x[2:4], 1e-4, out=out)
+        same(c, snap)
+    twin_agrees(c, twin, 0.0, x)                              # t = 0 was not consumed by the refused calls
+    out = np.zeros(2)
+    assert c.step(1e-4, x[:2], x[2:4], 1e-4, out=out) is out
+
+
+def test_absurd_finite_inputs_are_refused_and_the_state_never_poisoned():
+    c, x = fresh()
+    twin, _ = fresh()
+    for kw, name in ((dict(q=np.array([1e150, 0.0])), "q"), (dict(theta=np.array([0.0, -1e7])), "theta")):
+        snap = snapshot(c)
+        args = {**dict(t=0.0, q=x[:2], theta=x[2:4], dt=1e-4), **kw}
+        with pytest.raises(ValueError, match=f"^{name}: must be within \\+-1e\\+06"):
+            c.step(**args)
+        same(c, snap)
+    online, _ = fresh(reference=None)
+    twin_online, _ = fresh(reference=None)
+    qd, qdd, qddd = REF(0.0)
+    with pytest.raises(ValueError, match="^q_d: must be within"):
+        online.step(0.0, x[:2], x[2:4], 1e-4, q_d=np.array([1e300, 0.0]), q_d_dot=qdd, q_d_ddot=qddd)
+    twin_agrees(online, twin_online, 0.0, x, q_d=qd, q_d_dot=qdd, q_d_ddot=qddd)
+    # a sample whose torque is not finite (an estimate set near overflow) is undone, not kept
+    big = c.state.copy()
+    big[4:9] = 1e307
+    c.set_state(big)
+    twin.set_state(big)
+    snap = snapshot(c)
+    with pytest.raises(ValueError, match="^(dt|q|theta): the law's torque or state is not finite"):
+        c.step(0.0, x[:2] + 0.5, x[2:4], 1e-4)
+    same(c, snap)
+    ok = c.state.copy()
+    ok[4:9] = PLANT.rigid.P
+    c.set_state(ok)
+    twin.set_state(ok)
+    twin_agrees(c, twin, 0.0, x)
+
+
+def test_dt_beyond_the_stable_period_is_refused_with_the_limit():
+    c, x = fresh()
+    for dt in (1.0, 0.1, 2.5e-3):
+        snap = snapshot(c)
+        with pytest.raises(ValueError, match=r"^dt: .* beyond the stability limit of the law's filters under the "
+                                             r"euler rule \(2 ms = 2 / A, A = 1000 1/s\).*1.51 ms"):
+            c.step(0.0, x[:2], x[2:4], dt)
+        same(c, snap)
+    c.step(0.0, x[:2], x[2:4], 1e-3)                          # 1 kHz is fine
+
+
+def test_one_timing_rule_and_one_reference_rule():
+    c, x = fresh()
+    twin, _ = fresh()
+    for cc in (c, twin):
+        cc.step(0.0, x[:2], x[2:4], 1e-3)
+    snap = snapshot(c)
+    for t in (2e-3, 5e-4, 1.5e-3):                            # the last step held its torque over [0, 1 ms)
+        with pytest.raises(ValueError, match=r"^t: the last step held its torque over \[0.0, 0.001\) s"):
+            c.step(t, x[:2], x[2:4], 1e-3)
+        same(c, snap)
+    with pytest.raises(ValueError, match="^q_d: this Controller follows its bound reference"):
+        c.step(1e-3, x[:2], x[2:4], 1e-3, q_d=np.zeros(2), q_d_dot=np.zeros(2), q_d_ddot=np.zeros(2))
+    with pytest.raises(ValueError, match="^q_d_ddot: this Controller follows its bound reference"):
+        c.step(1e-3, x[:2], x[2:4], 1e-3, q_d_ddot=np.zeros(2))
+    same(c, snap)
+    twin_agrees(c, twin, 1e-3, x)
+    with pytest.raises(ValueError, match="^q_d: this Controller follows its bound reference"):
+        c.derivative(0.0, c.state, x[:2], x[2:4], q_d=np.zeros(2), q_d_dot=np.zeros(2), q_d_ddot=np.zeros(2))
+
+
+@pytest.mark.parametrize("kw, name", [
+    (dict(t="0.1"), "t"), (dict(dt="1e-4"), "dt"), (dict(dt=True), "dt"), (dict(t=1j), "t"),
+    (dict(q=np.array([1 + 1j, 0.0])), "q"), (dict(q=["0", "0"]), "q"), (dict(theta=[None, 0.0]), "theta"),
+])
+def test_controller_arguments_of_the_wrong_type(kw, name):
+    c, x = fresh()
+    snap = snapshot(c)
+    args = {**dict(t=0.0, q=x[:2], theta=x[2:4], dt=1e-4), **kw}
+    with pytest.raises(TypeError, match=f"^{name}: must be") as ei:
+        c.step(**args)
+    assert isinstance(ei.value, ValueError)
+    same(c, snap)
+
+
+def test_complex_online_reference_is_refused():
+    c, x = fresh(reference=None)
+    qd, qdd, qddd = REF(0.0)
+    with pytest.raises(TypeError, match="^q_d: must be 2 real numbers"):
+        c.step(0.0, x[:2], x[2:4], 1e-4, q_d=qd + 1j, q_d_dot=qdd, q_d_ddot=qddd)
+
+
+@pytest.mark.parametrize("args, name", [((RAOFTC(), None), "plant"), ((RAOFTC(), "two-link"), "plant"),
+                                        (("ra-oftc", PLANT), "controller"), ((RAC(), PLANT, 3.0), "reference")])
+def test_controller_constructor_names_the_argument(args, name):
+    with pytest.raises(ValueError, match=f"^{name}: "):
+        Controller(*args)
+
+
+# ---- results: strict JSON, a short repr, documented exports ------------------------------------------------
+def _tiny_result(settings):
+    n, R = 2, 3
+    return SimResult(np.arange(R) * 0.1, np.zeros((R, 8 + 4 + 5 + 3)), np.zeros((R, n)), np.zeros((R, n)),
+                     np.zeros((R, n)), {"s": np.zeros((R, n))}, n, 5, "RA-OFTC", settings, "ra-oftc")
+
+
+def test_signals_npz_settings_are_strict_json(tmp_path):
+    r = _tiny_result({"actuators": {"torque_limit": math.inf, "rate_limit": [math.inf, 1.0]}, "x": math.nan})
+    r.to_npz(tmp_path / "s.npz")
+    d = np.load(tmp_path / "s.npz")
+    doc = json.loads(str(d["settings"]), parse_constant=lambda c: pytest.fail(f"bare {c}"))
+    assert doc["actuators"] == {"torque_limit": None, "rate_limit": [None, 1.0]}
+    assert SimResult.from_npz(tmp_path / "s.npz").settings["x"] is None
+
+
+def test_result_repr_is_one_short_line_and_the_exports_are_documented():
+    r = _tiny_result({})
+    text = repr(r)
+    assert "\n" not in text and len(text) < 200 and "RA-OFTC" in text and "3 samples" in text
+    assert str(r) == text
+    for m in (SimResult.to_pandas, SimResult.to_csv, SimResult.to_npz, SimResult.columns):
+        assert m.__doc__ and len(m.__doc__.split()) > 8
+    assert list(r.columns())[:3] == ["t", "q[1]", "q[2]"]    # joints count from 1, as the metrics (rms[1])
+
+
+def test_top_level_names_a_newcomer_reaches_for():
+    import flexjoint
+    for name in ("Sampled", "Sensors", "Actuators", "PDGravity", "SpongComposite", "FeedbackLinearisation",
+                 "run_scenario", "load_scenario", "__version__"):
+        assert hasattr(flexjoint, name), name
+    assert flexjoint.load_scenario("paper", {"plant.stiffness": 3000.0}).plant.K == (3000.0, 3000.0)
+    with pytest.raises(ValueError, match="^scenario: no such file or packaged scenario 'papr'"):
+        flexjoint.run_scenario("papr")
+
+
+# ---- the command line --------------------------------------------------------------------------------------
+def test_version(capsys):
+    import flexjoint
+    rc, out, err = cli(capsys, "--version")
+    assert rc == 0 and out.strip() == f"flexjoint {flexjoint.__version__}"
+
+
+@pytest.mark.parametrize("args, hint", [
+    (("run", "paper", "--stiffnes", "3000", "--out", "X"), "did you mean --set plant.stiffness=VALUE?"),
+    (("paper", "--stifness", "3000"), "did you mean --stiffness?"),
+    (("sweep", "paper", "--chunks", "3"), "did you mean --chunk?"),
+    (("check", "paper", "--no-floqet"), "did you mean --no-floquet?"),
+    (("run", "paper", "--contrl-rate", "10", "--out", "X"), "did you mean --control-rate?"),
+])
+def test_a_misspelled_flag_gets_did_you_mean(capsys, tmp_path, args, hint):
+    rc, out, err = cli(capsys, *args)
+    assert rc == 2 and len(err) == 1 and hint in err[0], err
+    assert not any(tmp_path.iterdir())
+
+
+def test_every_option_has_a_help_text_and_defaults_are_stated():
+    p = build_parser()
+    sub = next(a for a in p._actions if a.__class__.__name__ == "_SubParsersAction")
+    missing = [f"{cmd} {a.option_strings or a.dest}" for cmd, sp in sub.choices.items() for a in sp._actions
+               if a.help is None and a.dest != "help"]
+    assert missing == []
+    assert "(default results/studies)" in " ".join(sub.choices["study"].format_help().split())
+
+
+def test_control_rate_without_mujoco_names_the_flag_and_the_scenario_key(capsys, tmp_path):
+    rc, out, err = cli(capsys, "run", "paper", "--control-rate", "1000", "--out", tmp_path / "x")
+    assert rc == 2 and len(err) == 1
+    assert "--control-rate: only with --plant mujoco" in err[0] and "simulation.control_rate" in err[0]
+    assert "Sampled(" not in err[0] and "control_rate:" not in err[0].replace("--control-rate:", "")
+
+
+@pytest.mark.parametrize("cmd", ["run", "sweep", "compare", "simulate"])
+def test_ctrl_c_is_one_line_and_exit_130(capsys, tmp_path, monkeypatch, cmd):
+    import flexjoint.simulation as sim
+    import flexjoint.studies.compare as cmp
+    import flexjoint.studies.sweep as sw
+
+    def interrupt(*a, **k):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(sim, "simulate", interrupt)
+    monkeypatch.setattr(sw, "_run_chunk", interrupt)
+    monkeypatch.setattr(cmp, "run_chunk", interrupt)
+    args = {"run": ["run", "paper", "--out", tmp_path / "r"], "simulate": ["simulate", "--out", tmp_path / "r"],
+            "sweep": ["sweep", "paper", "--grid", "plant.stiffness=[3000.0, 1e4]", "--out", tmp_path / "s.parquet"],
+            "compare": ["compare", "--scenarios", "paper", "--controllers", "rac", "--T", "0.1",
+                        "--out", tmp_path / "c"]}[cmd]
+    rc, out, err = cli(capsys, *args)
+    assert rc == 130
+    errors = [ln for ln in err if not ln.startswith("flexjoint run: ")]      # the run's banner comes first
+    assert len(errors) == 1 and errors[0].startswith("flexjoint: interrupted; "), err
+    assert ("rerun the same command to resume" in errors[0]) == (cmd in ("sweep", "compare"))
+    assert not (tmp_path / "r").exists()
+
+
+def test_metrics_print_rounded_with_units():
+    from flexjoint.metrics.table1 import format_metrics
+    from flexjoint.metrics.tracking import NotMet
+    lines = format_metrics({"rms[3]": 4.981817905758917e-05, "max_torque[1]": 661.7123, "adjusting_time[2]": 0.35861,
+                            "recovery_time[1]": NotMet("never back in the band")})
+    assert lines == ["rms[3]                     4.982e-05 rad", "max_torque[1]              661.7 Nm",
+                     "adjusting_time[2]          0.3586 s", "recovery_time[1]           not met (never back in the band)"]
