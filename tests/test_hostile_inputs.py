@@ -432,3 +432,120 @@ def test_metrics_print_rounded_with_units():
                             "recovery_time[1]": NotMet("never back in the band")})
     assert lines == ["rms[3]                     4.982e-05 rad", "max_torque[1]              661.7 Nm",
                      "adjusting_time[2]          0.3586 s", "recovery_time[1]           not met (never back in the band)"]
+
+
+# ---- compare, its page and its league; plots -------------------------------------------------------------
+def test_compare_too_large_is_refused_before_any_work(capsys, tmp_path):
+    rc, out, err = cli(capsys, "compare", "--T", "1e9", "--out", tmp_path / "c", "--quiet")
+    assert rc == 2 and len(err) == 1, err
+    assert re.match(r"flexjoint: error: --T: T = 1e\+09 s at dt = 0.0001 s is 1e\+13 RK4 steps", err[0]), err
+    assert list(tmp_path.iterdir()) == []
+
+
+def _made_up_league():
+    import pandas as pd
+    from flexjoint.studies.compare import METRICS, league_table, scenario
+    rows = []
+    for c, v in {"a": 1.0, "b": 2.0}.items():
+        rows.append({"scenario": "paper", "controller": c, "title": c.upper(),
+                     **{m: v for m, _, _ in METRICS}, "diverged": False, "t_diverged": np.nan,
+                     "diverged_signal": "", "error": "" if c == "a" else "refused: |x| too big"})
+    df = pd.DataFrame(rows)
+    lg, ov = league_table(df, ["a", "b"], [scenario("paper")])
+    return df, lg, ov, [scenario("paper")]
+
+
+def test_league_markdown_tables_have_as_many_cells_as_delimiters():
+    """Every row of every table of league.md (header, delimiter, rows) has the same number of cells: a '|' in a
+    label ('max |e|') or in an outcome is escaped."""
+    from flexjoint.studies.compare import league_markdown
+    df, lg, ov, scs = _made_up_league()
+    md = league_markdown(lg, ov, scs, T=3.0)
+    tables, cur = [], []
+    for ln in md.splitlines() + [""]:
+        if ln.startswith("|"):
+            cur.append(ln)
+        elif cur:
+            tables.append(cur)
+            cur = []
+    assert len(tables) == 2
+    for table in tables:
+        widths = {len(re.split(r"(?<!\\)\|", ln.strip())) for ln in table}
+        assert len(widths) == 1, table
+    assert any("max \\|e\\| after the transient" in ln for ln in tables[1])
+    assert "refused: refused: \\|x\\| too big" in md
+
+
+def test_compare_page_fits_a_phone_and_survives_every_run_refused():
+    from flexjoint.report.compare_html import compare_html
+    df, lg, ov, scs = _made_up_league()
+    page = compare_html(lg, ov, df, scs, T=3.0)              # no trace_t column: every run without a trace
+    assert '<meta name="viewport" content="width=device-width, initial-scale=1">' in page
+    assert "@media (max-width: 760px)" in page and page.count("<div class=scroll><table>") >= 3
+
+
+def test_trace_peak_at_t0_is_marked_off_the_axis_line():
+    """A start-up spike at t = 0 (which decides the max |u| rank) gets a marker inside the plot, not on the axis."""
+    import matplotlib.pyplot as plt
+    import pandas as pd
+    from flexjoint.report import compare_html as ch
+    t = np.linspace(0.0, 1.0, 201)
+    u = np.sin(2 * np.pi * t)
+    u[0] = 60.0                                              # the spike, at t = 0
+    runs = pd.DataFrame([{"scenario": "paper", "controller": "a", "trace_t": t.tolist(),
+                          "trace_e[1]": (0.01 * u).tolist(), "trace_u[1]": u.tolist(), "diverged": False,
+                          "t_diverged": np.nan, "error": ""}])
+    from flexjoint.studies.compare import scenario
+    seen = {}
+    real = plt.Figure.savefig
+
+    def keep(fig, *a, **k):
+        seen["fig"] = fig
+        return real(fig, *a, **k)
+    try:
+        plt.Figure.savefig = keep
+        ch.trace_figure(runs, scenario("paper"), ["a"], {"a": "#1f77b4"}, {"a": "A"})
+    finally:
+        plt.Figure.savefig = real
+    axu = seen["fig"].axes[1]
+    assert axu.get_xlim()[0] < 0                              # a margin left of t = 0
+    marks = [ln for ln in axu.lines if ln.get_marker() in ("v", "^")]
+    assert marks and marks[0].get_xdata()[0] == 0.0 and not marks[0].get_clip_on()
+
+
+def test_plot_of_an_all_refused_sweep_says_so(capsys, tmp_path):
+    import pandas as pd
+    pq = tmp_path / "s.parquet"
+    pd.DataFrame({"run_id": ["a", "b"], "param:plant.stiffness": [1.0, 2.0], "diverged": [False, False],
+                  "error": ["simulation.T: T = 1e+06 s ... the limit is", "simulation.T: T = 1e+06 s ..."]}
+                 ).to_parquet(pq)
+    rc, out, err = cli(capsys, "plot", pq)
+    assert rc == 2 and len(err) == 1
+    assert "every one of the 2 runs of this sweep was refused" in err[0] and "simulation.T: T = 1e+06" in err[0]
+    assert not (tmp_path / "s.png").exists()
+
+
+def test_diverged_marks_of_two_controllers_at_one_value_both_show(tmp_path):
+    import matplotlib.pyplot as plt
+    import pandas as pd
+    from flexjoint.studies.plot import plot_sweep
+    df = pd.DataFrame({"param:plant.stiffness": [100.0, 1e4, 100.0, 1e4],
+                       "param:controller.kind": ["ra-oftc", "ra-oftc", "rac", "rac"],
+                       "rms[all]": [np.nan, 0.01, np.nan, 0.02], "diverged": [True, False, True, False],
+                       "error": ["", "", "", ""]})
+    seen = {}
+    real = plt.Figure.savefig
+
+    def keep(fig, *a, **k):
+        seen["fig"] = fig
+        return real(fig, *a, **k)
+    try:
+        plt.Figure.savefig = keep
+        plot_sweep(df, tmp_path / "s.png")
+    finally:
+        plt.Figure.savefig = real
+    marks = [ln for ln in seen["fig"].axes[0].lines if "diverged" in str(ln.get_label())]
+    assert len(marks) == 2
+    (a, b) = marks
+    assert a.get_marker() != b.get_marker() and a.get_markersize() > b.get_markersize()
+    assert b.get_zorder() > a.get_zorder()                    # the smaller mark is drawn above the larger one

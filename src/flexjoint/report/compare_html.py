@@ -40,6 +40,12 @@ span.swatch { display: inline-block; width: 0.85em; height: 0.85em; border-radiu
 .grid { display: grid; grid-template-columns: repeat(2, minmax(0, 1fr)); gap: 12px; }
 img { max-width: 100%; height: auto; border: 1px solid #e3e7ee; }
 nav a { margin-right: 1em; }
+div.scroll { overflow-x: auto; max-width: 100%; }
+@media (max-width: 760px) {
+  body { margin: 8px auto; padding: 0 8px; }
+  .grid { grid-template-columns: minmax(0, 1fr); }
+  th, td { padding: 3px 5px; }
+}
 """
 
 
@@ -167,6 +173,14 @@ def trace_figure(runs, scen, controllers, col, titles, events=None) -> str:
             for tc in events.get("changes", []):
                 ax.axvline(tc, color="#5a6375", lw=1.0, ls="--")
             ax.set_ylim(-lim, lim)
+            # the largest |value| (a start-up spike decides the max |u| rank): a marker at its time, on the edge
+            # of the axes when it is off scale, so that a spike at t = 0 does not hide on the left axis line
+            allv = np.concatenate(ys)
+            if np.isfinite(allv).any():
+                k = int(np.nanargmax(np.where(np.isfinite(allv), np.abs(allv), -np.inf)))
+                tk, yk = float(np.tile(t, len(ys))[k]), float(allv[k])
+                ax.plot([tk], [float(np.clip(yk, -lim, lim))], marker="v" if yk > 0 else "^", color=col[c], ms=6,
+                        mec="black", mew=0.6, clip_on=False, zorder=5, ls="none")
             if top is not None:
                 ax.text(0.995, 0.96, f"peak |{what}| = {top:.4g} {unit} (off scale)", transform=ax.transAxes,
                         ha="right", va="top", fontsize=7.5, color="#555",
@@ -182,11 +196,13 @@ def trace_figure(runs, scen, controllers, col, titles, events=None) -> str:
     T = T_of(runs)
     for ax in axes[-1]:
         ax.set_xlabel("t (s)", fontsize=8)
-        ax.set_xlim(0, T)
+        ax.set_xlim(-0.015 * T, T)              # a margin: what happens at t = 0 is not on the axis line
     return _png(fig, dpi=96)
 
 
 def T_of(runs) -> float:
+    if "trace_t" not in runs:                    # every run refused: no trace at all
+        return 1.0
     ts = [r[-1] for r in runs["trace_t"] if isinstance(r, (list, np.ndarray)) and len(r)]
     return float(max(ts)) if ts else 1.0
 
@@ -200,6 +216,7 @@ def compare_html(league, overall, runs, scenarios, *, T: float, wall_s: float | 
     titles = dict(zip(overall["controller"], overall["title"]))
     sw = {c: f'<span class="swatch" style="background:{col[c]}"></span>{_e(titles[c])}' for c in controllers}
     out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+           '<meta name="viewport" content="width=device-width, initial-scale=1">',
            "<title>flexjoint compare: league table</title>", f"<style>{CSS}</style></head><body>",
            "<h1>flexjoint compare</h1>",
            f'<p class="meta">{len(controllers)} controllers &times; {len(scenarios)} scenarios, T = {T:g} s'
@@ -209,18 +226,19 @@ def compare_html(league, overall, runs, scenarios, *, T: float, wall_s: float | 
            '<nav><a href="#overall">Overall</a><a href="#diverged">Divergence</a><a href="#bars">Bar charts</a>'
            '<a href="#scenarios">Scenarios</a><a href="#traces">Traces</a></nav>',
            '<h2 id="overall">Overall ranking</h2>', f'<p class="note">{_e(RANKING)}</p>',
-           "<table><tr><th>rank</th><th class=name>controller</th><th>mean scenario rank</th>"
+           "<div class=scroll><table><tr><th>rank</th><th class=name>controller</th><th>mean scenario rank</th>"
            + "".join(f"<th>{_e(s.name)}</th>" for s in scenarios) + "<th>scenario wins</th></tr>"]
     for r in overall.to_dict("records"):
         out.append(f"<tr{' class=first' if r['rank'] == 1 else ''}><td>{r['rank']}</td><td class=name>"
                    f"{sw[r['controller']]}</td><td>{r['mean_rank']:.2f}</td>"
                    + "".join(f"<td>{r['rank@' + s.name]}</td>" for s in scenarios) + f"<td>{r['wins']}</td></tr>")
-    out.append("</table>")
+    out.append("</table></div>")
 
     out += ['<h2 id="diverged">Where each controller diverged</h2>',
             '<p class="note">Each cell: whether the run of that controller in that scenario stayed bounded over '
             f'the {T:g} s, or when it blew up and which state went first.</p>',
-            "<table><tr><th class=name>controller</th>" + "".join(f"<th>{_e(s.name)}</th>" for s in scenarios)
+            "<div class=scroll><table><tr><th class=name>controller</th>"
+            + "".join(f"<th>{_e(s.name)}</th>" for s in scenarios)
             + "</tr>"]
     for c in controllers:
         cells = []
@@ -234,7 +252,7 @@ def compare_html(league, overall, runs, scenarios, *, T: float, wall_s: float | 
             else:
                 cells.append("<td class=ok>bounded</td>")
         out.append(f"<tr><td class=name>{sw[c]}</td>{''.join(cells)}</tr>")
-    out.append("</table>")
+    out.append("</table></div>")
     refused = league[league["error"] != ""]
     for r in refused.to_dict("records"):
         out.append(f'<p class="note">{_e(titles[r["controller"]])} in {_e(r["scenario"])} was refused: '
@@ -253,7 +271,7 @@ def compare_html(league, overall, runs, scenarios, *, T: float, wall_s: float | 
     out.append('<h2 id="scenarios">League table per scenario</h2>')
     for s in scenarios:
         out += [f"<h3>{_e(s.name)}: {_e(s.title)}</h3>", f'<p class="note">{_e(s.what)}.</p>',
-                "<table><tr><th>rank</th><th class=name>controller</th>"
+                "<div class=scroll><table><tr><th>rank</th><th class=name>controller</th>"
                 + "".join(f"<th>{_e(lab)} ({unit})</th>" for _, lab, unit in METRICS)
                 + "<th>score</th><th class=name>diverged</th></tr>"]
         d = league[league["scenario"] == s.name]
@@ -265,13 +283,14 @@ def compare_html(league, overall, runs, scenarios, *, T: float, wall_s: float | 
             out.append(f"<tr{' class=first' if r['rank'] == 1 else ''}><td>{r['rank']}</td><td class=name>"
                        f"{sw[r['controller']]}</td>{cells}<td>{r['score']:.2f}</td>"
                        f"<td class={cls}>{_e(oc)}</td></tr>")
-        out.append("</table>")
+        out.append("</table></div>")
 
     out += ['<h2 id="traces">Error and torque traces</h2>',
             '<p class="note">Per scenario, one row per controller: the tracking error e = q<sub>d</sub> - q of '
             "each link (left, mrad) and the motor torque u of each joint (right, Nm). Grey band: the disturbance "
             "pulses; dashed line: the payload is picked up; red line: the run diverged. A short spike or a "
-            "blow-up beyond the body of a trace is clipped and its peak written in the corner.</p>"]
+            "blow-up beyond the body of a trace is clipped and its peak written in the corner; a triangle marks "
+            "the time of each trace's largest value (on the edge when it is off scale).</p>"]
     for s in scenarios:
         out += [f"<h3>{_e(s.name)}: {_e(s.title)}</h3>",
                 _img(trace_figure(runs, s, controllers, col, titles, events_of(s, T)), f"traces, {s.name}")]

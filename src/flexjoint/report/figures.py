@@ -5,6 +5,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 
 STYLES = {"RA-OFTC (paper)": dict(color="C0", lw=1.0), "RA-OFTC (implementable)": dict(color="C2", lw=0.8, ls="--"),
           "RAC": dict(color="C3", lw=0.8)}
@@ -32,7 +33,21 @@ def paper_figures(results: dict, out_dir, dist_window=(1.0, 2.0)) -> list:
         ax.set_title(title)
         ax.grid(alpha=0.3)
         if what == "e":
-            ax.set_ylim(-4, 4)   # the paper's scale: the initial error is off the chart
+            ax.set_ylim(-4, 4)   # the paper's scale: the initial error is off the chart, and said so below
+            off = []
+            for name, r in results.items():
+                y = r.e[:, i] * scale
+                late = r.t >= 0.5                           # after the start-up transient (off scale for all)
+                if late.any() and np.max(np.abs(y[late])) > 4:
+                    k = int(np.argmax(np.where(late, np.abs(y), -np.inf)))
+                    off.append(f"{name} up to {abs(y[k]):.3g}e-3 rad")
+                    ax.plot([r.t[k]], [np.clip(y[k], -4, 4)], marker="v" if y[k] > 0 else "^", ls="none",
+                            clip_on=False, zorder=5, ms=7, mec="black", mew=0.5,
+                            color=STYLES.get(name, {}).get("color", "k"))
+            note = "clipped at the paper's +-4e-3 rad: the start-up error is off scale" + (
+                f"; after 0.5 s so are the peaks of {', '.join(off)} (triangle: the largest)" if off else "")
+            ax.text(0.01, 0.02, note, transform=ax.transAxes, fontsize=6.5, color="0.25", va="bottom", ha="left",
+                    bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.85), zorder=6)
         ax.legend(loc="upper right", fontsize=7)
         if what == "u":
             for name, r in results.items():

@@ -283,6 +283,20 @@ def run_chunk(pts) -> list[dict]:
     return rows
 
 
+def check_sizes(scenarios, controllers, T: float) -> None:
+    """Refuse (SizeError, one line naming --T) a comparison whose runs the size guard would refuse, before any
+    work: each scenario's runs at its dt (the batch records e and u of every controller's run)."""
+    from ..simulation.limits import check_run, record_floats
+    for s in scenarios:
+        sim = scenario_data(s, T).get("simulation", {})
+        dt = sim.get("dt")
+        if dt is None:
+            continue                           # an automatic step: sized by the engine itself
+        n = 2
+        check_run(T, float(dt), floats_per_record=record_floats(n) + 2 * n * len(controllers),
+                  record_every=int(sim.get("record_every", 1)), key="--T")
+
+
 # ---- the driver
 
 @dataclass
@@ -312,6 +326,7 @@ def run_compare(out, *, controllers=None, scenarios=None, T: float = 3.0, dask_a
     out = check_out_dir(out)
     pts = points(ctrls, scs, T)
     check_points(len(pts), key="compare")
+    check_sizes(scs, ctrls, T)                 # the size guard, before anything is written
     chunk = chunk or len(scs)
     own_client = client is None and dask_address
     if own_client:
@@ -434,14 +449,19 @@ def outcome(r) -> str:
     return "no"
 
 
+def md_cell(x) -> str:
+    """A Markdown table cell: a '|' in the text is escaped, so that the table keeps its columns."""
+    return str(x).replace("|", "\\|")
+
+
 def overall_markdown(overall, scenarios) -> str:
     """The overall ranking as a markdown table: the scenario ranks, the wins and where each diverged."""
     lines = ["| rank | controller | mean scenario rank | " + " | ".join(s.name for s in scenarios)
              + " | scenario wins | diverged in |", "|---" * (5 + len(scenarios)) + "|"]
     for r in overall.to_dict("records"):
-        lines.append(f"| {r['rank']} | {r['title']} | {r['mean_rank']:.2f} | "
+        lines.append(f"| {r['rank']} | {md_cell(r['title'])} | {r['mean_rank']:.2f} | "
                      + " | ".join(str(r[f"rank@{s.name}"]) for s in scenarios)
-                     + f" | {r['wins']} | {r['diverged_in'] or '-'} |")
+                     + f" | {r['wins']} | {md_cell(r['diverged_in'] or '-')} |")
     return "\n".join(lines)
 
 
@@ -450,13 +470,14 @@ def league_markdown(league, overall, scenarios, *, T: float, wall_s: float | Non
              f"T = {T:g} s; {len(overall)} controllers; {len(scenarios)} scenarios"
              + (f"; the runs took {wall_s:.1f} s of wall time" if wall_s is not None else "") + ".", "", RANKING, "",
              "## Overall", "", overall_markdown(overall, scenarios)]
-    head = " | ".join(f"{lab} ({unit})" for _, lab, unit in METRICS)
+    head = " | ".join(md_cell(f"{lab} ({unit})") for _, lab, unit in METRICS)
     for s in scenarios:
         lines += ["", f"## {s.name}: {s.title}", "", f"{s.what[0].upper() + s.what[1:]}.", "",
                   f"| rank | controller | {head} | score | diverged |", "|---" * (4 + len(METRICS)) + "|"]
         for r in league[league["scenario"] == s.name].to_dict("records"):
             vals = " | ".join(f"{fmt(r[m])} ({r['rank_' + m]})" for m, _, _ in METRICS)
-            lines.append(f"| {r['rank']} | {r['title']} | {vals} | {r['score']:.2f} | {outcome(r)} |")
+            lines.append(f"| {r['rank']} | {md_cell(r['title'])} | {vals} | {r['score']:.2f} | "
+                         f"{md_cell(outcome(r))} |")
     lines += ["", "Metric ranks in brackets. RMS(e): eq. (71) over the whole run. max |e| and the RMS of u above "
               f"50 Hz: from t = {min(T_TRANSIENT, T / 2):g} s on. max |u|: over the whole run."]
     return "\n".join(lines) + "\n"

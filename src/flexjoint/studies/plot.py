@@ -36,6 +36,11 @@ def _log_if_wide(ax, axis, v):
 
 def plot_sweep(df, out, metric: str = "rms[all]", x: str | None = None, y: str | None = None) -> Path:
     """Draw the sweep's figure to ``out`` (PNG); returns the path."""
+    errors = df["error"].fillna("").astype(str) if "error" in df else None
+    if len(df) and errors is not None and (errors != "").all():
+        first = next(e for e in errors if e)
+        raise ValueError(f"plot: every one of the {len(df)} runs of this sweep was refused, so there is nothing to "
+                         f"draw (first: {first[:160]}); see its 'error' column")
     if metric not in df.columns:
         ms = [c for c in df.columns if "[" in c and not c.startswith("param:")]
         raise ValueError(f"plot.metric: no column {metric!r}; choose one of {', '.join(ms)}")
@@ -87,9 +92,11 @@ def plot_sweep(df, out, metric: str = "rms[all]", x: str | None = None, y: str |
             d = df[sub & ~diverged & ~refused].sort_values(xc)
             ax.plot(d[xc], d[metric], "o-", label=c, color=f"C{k}")
             dv = df[sub & diverged]
-            if len(dv):
-                ax.plot(dv[xc], np.full(len(dv), np.nanmin(df[metric]) if df[metric].notna().any() else 0), "x",
-                        color=f"C{k}", ms=9, label=f"{c}: diverged")
+            if len(dv):                 # one marker per controller, each smaller and drawn above the one before:
+                mk = "XPD*"[k % 4]      # where two controllers diverge at the same value, both stay visible
+                ax.plot(dv[xc], np.full(len(dv), np.nanmin(df[metric]) if df[metric].notna().any() else 0), mk,
+                        color=f"C{k}", ms=max(12 - 3 * k, 4), mec="black", mew=0.5, zorder=3 + k, ls="none",
+                        label=f"{c}: diverged")
         _log_if_wide(ax, "x", df[xc])
         ax.set_xlabel(xc[6:])
         ax.set_ylabel(metric)
