@@ -549,3 +549,49 @@ def test_diverged_marks_of_two_controllers_at_one_value_both_show(tmp_path):
     (a, b) = marks
     assert a.get_marker() != b.get_marker() and a.get_markersize() > b.get_markersize()
     assert b.get_zorder() > a.get_zorder()                    # the smaller mark is drawn above the larger one
+
+
+# ---- the MuJoCo plant: one size guard for its real cost, its disturbance in blocks, a progress bar ------------
+@pytest.mark.parametrize("kw, needle", [
+    (dict(T=3000.0, control_rate=1e4), r"3e\+07 controller samples .* a loop in Python of about \d+ min"),
+    (dict(T=3.0, control_rate=1e6), r"3e\+06 controller samples .* a loop in Python of about"),
+])
+def test_mujoco_runs_too_long_for_python_are_refused_before_the_loop(kw, needle, monkeypatch):
+    import flexjoint.simulation.mujoco_plant as mp
+    monkeypatch.setattr(mp, "disturbance_at", lambda *a: pytest.fail("built before the guard"))
+    with pytest.raises(ValueError, match=needle + r".*the limit is 1e\+09 steps"):
+        simulate(PLANT, RAC(), REF, None, physics="mujoco", **kw)
+
+
+def test_mujoco_cli_refuses_before_the_banner(capsys, tmp_path):
+    rc, out, err = cli(capsys, "run", "paper", "--plant", "mujoco", "--set", "simulation.T=3000.0",
+                       "--out", tmp_path / "m")
+    assert rc == 2 and len(err) == 1 and "controller samples" in err[0], err
+    assert not (tmp_path / "m").exists()
+
+
+def test_mujoco_disturbance_is_tabulated_in_blocks_and_a_bar_is_offered(monkeypatch):
+    pytest.importorskip("mujoco")
+    import flexjoint.simulation.mujoco_plant as mp
+    import tqdm
+    from flexjoint.simulation import section6_disturbance
+    rows, bars = [], []
+    real = mp.disturbance_at
+
+    def counting(dist, t):
+        rows.append(len(np.atleast_1d(t)))
+        return real(dist, t)
+
+    class Bar(tqdm.tqdm):
+        def __init__(self, *a, **k):
+            bars.append(k)
+            super().__init__(*a, **{**k, "disable": True})
+    monkeypatch.setattr(mp, "disturbance_at", counting)
+    monkeypatch.setattr(tqdm, "tqdm", Bar)
+    dist = section6_disturbance()
+    T = 1.2                                           # 12 000 MuJoCo steps: three blocks, the pulse's edge at 1 s
+    r = simulate(PLANT, RAC(), REF, dist, T=T, physics="mujoco", control_rate=1e4, progress=True)
+    assert max(rows) <= mp.TAU_BLOCK and sum(rows) >= 12000
+    mid = (np.arange(12000) + 0.5) * 1e-4
+    np.testing.assert_array_equal(r.tau_d[:-1], real(dist, mid))     # the same torques as one table would give
+    assert bars and bars[0]["total"] == 12000 and bars[0]["delay"] > 0

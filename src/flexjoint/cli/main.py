@@ -309,13 +309,16 @@ def _cmd_run(args) -> int:
     check_out_dir(args.out)
     sc = _load_with_overrides(args.scenario, args.set)
     s = sc.model.simulation
-    if s.dt is not None:
+    if args.plant == "mujoco":                  # the guard counts the MuJoCo loop's real cost, before the banner
+        from ..simulation.mujoco_plant import CONTROL_RATE_DEFAULT, _sample_grid, check_mujoco_run
+        _, step, sub, samples = _sample_grid(s.T, s.dt, args.control_rate or CONTROL_RATE_DEFAULT)
+        check_mujoco_run(s.T, step, samples, sub, sc.plant.n, s.record_every)
+    elif s.dt is not None:
         check_run(s.T, s.dt, floats_per_record=record_floats(sc.plant.n), record_every=s.record_every)
     print(f"flexjoint run: {sc.name} ({sc.controller.name}), T = {s.T:g} s ...", file=sys.stderr, flush=True)
     r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs(),
-                 physics=args.plant, control_rate=args.control_rate,
-                 settings={"scenario": sc.as_dict(),
-                                                                      "controller": sc.controller.settings()})
+                 physics=args.plant, control_rate=args.control_rate, progress=args.plant == "mujoco",
+                 settings={"scenario": sc.as_dict(), "controller": sc.controller.settings()})
     m = table1_metrics(r, sc.reference.peak_amplitude(), sc.metric_settings())
     written = write_run_outputs(sc, r, m, Path(args.out))
     print("\n".join(format_metrics(m)))

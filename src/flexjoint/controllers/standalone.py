@@ -234,6 +234,14 @@ class Controller:
         return {name: self._sig[i * n:(i + 1) * n].copy() for i, name in enumerate(self._names)}
 
     @property
+    def signal_array(self) -> np.ndarray:
+        """The law's signals at the last sample as one read-only view, n entries per signal in the law's order
+        (``law.signals``), overwritten by the next call: what a loop that records every sample copies."""
+        v = self._sig.view()
+        v.flags.writeable = False
+        return v
+
+    @property
     def t(self) -> float | None:
         """Time of the last sample (None before reset)."""
         return float(self._meta[0]) if self._meta[1] else None

@@ -69,18 +69,29 @@ def run_steps(T: float, dt: float) -> float:
     return math.ceil(float(T) / float(dt) - 1e-9)
 
 
+#: the cost of one compiled RK4 step of the paper's loop (s): what FLEXJOINT_MAX_STEPS steps take (~3 min)
+STEP_SECONDS = 1.7e-7
+
+
 def check_run(T: float, dt: float, *, floats_per_record: int, record_every: int = 1, runs: int = 1,
-              key: str | None = None) -> int:
-    """Refuse (SizeError) a run whose steps or recorded signals exceed the limits; returns the steps."""
+              key: str | None = None, extra_floats: float = 0.0, work_steps: float | None = None,
+              work: str | None = None) -> int:
+    """Refuse (SizeError) a run whose steps or recorded signals exceed the limits; returns the steps.
+
+    ``extra_floats``: memory beyond the records (a table the run builds).  ``work_steps``: the run's cost in
+    compiled RK4 steps when it is not one per step (a loop in Python, e.g. the MuJoCo plant's), and
+    ``work`` the words for it; it counts against FLEXJOINT_MAX_STEPS."""
     T, dt = float(T), float(dt)
     steps = run_steps(T, dt)
     records = (steps - 1) // max(1, int(record_every)) + 2
-    need = float(runs) * records * floats_per_record * 8.0
+    need = (float(runs) * records * floats_per_record + float(extra_floats)) * 8.0
     lim_mem, lim_steps = max_memory(), max_steps()
-    if steps > lim_steps or need > lim_mem:
+    cost = float(steps if work_steps is None else work_steps)
+    if cost > lim_steps or need > lim_mem:
         key = key or ("simulation.dt" if dt < 1e-6 else "simulation.T")
         many = f" x {runs} runs" if runs > 1 else ""
-        raise SizeError(f"{key}: T = {T:g} s at dt = {dt:g} s is {steps:.3g} RK4 steps{many}, "
+        what = f"{steps:.3g} RK4 steps{many}" if work is None else work
+        raise SizeError(f"{key}: T = {T:g} s at dt = {dt:g} s is {what}, "
                         f"{human_bytes(need)} of recorded signals; the limit is {lim_steps:.3g} steps and "
                         f"{human_bytes(lim_mem)} (FLEXJOINT_MAX_STEPS, FLEXJOINT_MAX_MEMORY); shorten T, "
                         "raise dt or simulation.record_every")

@@ -19,6 +19,7 @@ used; the signals are the law's at that sample.
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 
@@ -31,6 +32,12 @@ from .result import DivergenceError, SimResult, state_names
 BLOWUP = 1.0e6
 #: MuJoCo timestep used when dt is not given: the largest step <= this that divides the sample
 DT_DEFAULT = 1e-4
+#: the loop's cost, for the size guard (measured on the paper's arm, 2 shared cores): one controller sample in
+#: Python (Controller.step, the measurement, a record) and one mj_step call, in s
+SAMPLE_SECONDS = 6e-5
+MJ_STEP_SECONDS = 2e-5
+#: MuJoCo steps whose disturbance is tabulated at once (the table is built in blocks, not for the whole run)
+TAU_BLOCK = 4096
 
 
 def disturbance_at(disturbance: Disturbance, t) -> np.ndarray:
@@ -70,10 +77,26 @@ def _sample_grid(T, dt, control_rate):
     return Ts, float(dt), int(sub), int(samples)
 
 
+def check_mujoco_run(T, dt, samples, sub, n, record_every) -> None:
+    """The size guard for the MuJoCo loop (simulation/limits.py): its recorded signals, its disturbance block,
+    and its real cost, a loop in Python per controller sample, as compiled RK4 steps (FLEXJOINT_MAX_STEPS)."""
+    from .limits import STEP_SECONDS
+    N = samples * sub
+    seconds = samples * SAMPLE_SECONDS + N * MJ_STEP_SECONDS
+    check_run(T, dt, floats_per_record=record_floats(n), record_every=record_every,
+              extra_floats=min(N, TAU_BLOCK) * n, work_steps=seconds / STEP_SECONDS,
+              work=f"{samples:.3g} controller samples and {N:.3g} MuJoCo steps, a loop in Python of about "
+                   f"{_duration(seconds)} (as {seconds / STEP_SECONDS:.3g} compiled RK4 steps)")
+
+
+def _duration(s: float) -> str:
+    return f"{s:.3g} s" if s < 120 else (f"{s / 60:.3g} min" if s < 7200 else f"{s / 3600:.3g} h")
+
+
 def simulate_mujoco(plant, controller, reference, disturbance: Disturbance | None = None, *, T: float = 3.0,
                     dt: float | None = None, control_rate: float = 1e4, nominal=None, x0=None,
                     record_every: int = 1, blowup: float = BLOWUP, settings: dict | None = None,
-                    l2: float = 1.0) -> SimResult:
+                    l2: float = 1.0, progress: bool = False) -> SimResult:
     """Run ``controller`` (a spec: RAOFTC(), RAC()) against MuJoCo's model of ``plant`` from t = 0 to T.
 
     control_rate: samples per second of the controller (Hz); its torque is held over each sample.
@@ -81,7 +104,9 @@ def simulate_mujoco(plant, controller, reference, disturbance: Disturbance | Non
     nominal: the FlexibleJointPlant the law is built from (default the plant).
     x0: plant state (q, theta, q', theta'); default the rest state held against gravity at q = 0.
     record_every: record every this many MuJoCo steps.  l2: length of link 2 (geometry only, see
-    models/mujoco_model.py).  Raises :class:`DivergenceError` on blow-up (as simulate()).
+    models/mujoco_model.py).  progress: a progress bar on stderr (shown after 2 s).  Raises
+    :class:`DivergenceError` on blow-up (as simulate()).  The size guard counts the loop's real cost
+    (:func:`check_mujoco_run`).
     """
     import mujoco
 
@@ -93,7 +118,7 @@ def simulate_mujoco(plant, controller, reference, disturbance: Disturbance | Non
     if int(record_every) != record_every or record_every < 1:
         raise ValueError(f"simulation.record_every: must be a positive integer, got {record_every}")
     record_every = int(record_every)
-    check_run(T, dt, floats_per_record=record_floats(n), record_every=record_every)   # the size guard
+    check_mujoco_run(T, dt, samples, sub, n, record_every)                             # the size guard
     if getattr(reference, "n", n) != n:
         raise ValueError(f"reference: has {reference.n} joints, the plant has {n}")
     disturbance = disturbance or Disturbance(n=n)
@@ -123,7 +148,6 @@ def simulate_mujoco(plant, controller, reference, disturbance: Disturbance | Non
     TAU_out = np.zeros((R, n))
     QD_out = np.zeros((R, n))
     S_out = np.zeros((R, len(SIGNALS) * n))
-    tau_all = disturbance_at(disturbance, (np.arange(N) + 0.5) * dt)   # held over each step at its middle
     rp = np.ascontiguousarray(reference.kernel(), dtype=float) if hasattr(reference, "kernel") else None
     ref = np.zeros(3 * n)
     bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
@@ -134,6 +158,9 @@ def simulate_mujoco(plant, controller, reference, disturbance: Disturbance | Non
         if full:
             kw.update(qdot=x[2 * n:3 * n], thetadot=x[3 * n:])
         return kw
+
+    def tau_block(j0):                                  # tau_d held over steps j0, j0 + 1, ... at their middles
+        return disturbance_at(disturbance, (np.arange(j0, min(N, j0 + TAU_BLOCK)) + 0.5) * dt)
 
     def record(r, t, x, xc, u, tau, sig):
         T_out[r] = t
@@ -162,25 +189,46 @@ def simulate_mujoco(plant, controller, reference, disturbance: Disturbance | Non
     ctrl.reset(0.0, **measure(x))
     r = 0
     j = 0                                               # MuJoCo steps taken
-    for k in range(samples):
-        xc = ctrl.state.copy()                          # the state this sample's law reads
-        u = np.array(ctrl.step(k * Ts, dt=Ts, **measure(x)))   # torque held over [t_k, t_k + Ts)
-        sd = ctrl.signals
-        sig = np.concatenate([sd[name] for name in SIGNALS])
-        d.ctrl[arm.actuators] = u                       # eq. (2): u on the motors, held
-        for s in range(sub):
-            if j % record_every == 0:                   # the state at t_j and what acts over [t_j, t_j + dt)
-                record(r, j * dt, x, xc, u, tau_all[j], sig)
-                r += 1
-            d.qfrc_applied[arm.link_dofs] = tau_all[j]  # eq. (22): tau_d on the links
-            mujoco.mj_step(m, d)
-            j += 1
-            if s == sub - 1 or j % record_every == 0:
-                x = arm.state()
-        full_x = np.concatenate([x, ctrl.state])
-        if d.warning[bad_qacc].number > 0 or not np.all(np.abs(full_x) <= blowup):
-            idx = int(np.argmax(np.where(np.isfinite(full_x), np.abs(full_x), np.inf)))
-            raise DivergenceError((k + 1) * Ts, names[idx], float(full_x[idx]), build(r))
+    u = np.zeros(n)
+    xc = np.zeros(nxc)
+    sig = ctrl.signal_array                             # a view of the law's signals, refreshed by each step
+    state = ctrl.state                                  # a view of the controller state
+    tau = tau_block(0)
+    from tqdm import tqdm
+    bar = tqdm(total=samples, desc="mujoco", unit="sample", disable=not progress, delay=2.0, file=sys.stderr,
+               miniters=1000)
+
+    def diverged(k, partial):
+        full_x = np.concatenate([x, state])
+        idx = int(np.argmax(np.where(np.isfinite(full_x), np.abs(full_x), np.inf)))
+        return DivergenceError(k * Ts, names[idx], float(full_x[idx]), partial)
+
+    try:
+        for k in range(samples):
+            xc[:] = state                               # the state this sample's law reads
+            try:
+                ctrl.step(k * Ts, dt=Ts, out=u, **measure(x))   # torque held over [t_k, t_k + Ts)
+            except ValueError:                          # a measurement or a torque beyond the finite: diverged
+                raise diverged(k, build(r)) from None
+            d.ctrl[arm.actuators] = u                   # eq. (2): u on the motors, held
+            for s in range(sub):
+                if j % TAU_BLOCK == 0 and j:
+                    tau = tau_block(j)
+                tj = tau[j % TAU_BLOCK]
+                if j % record_every == 0:               # the state at t_j and what acts over [t_j, t_j + dt)
+                    record(r, j * dt, x, xc, u, tj, sig)
+                    r += 1
+                d.qfrc_applied[arm.link_dofs] = tj      # eq. (22): tau_d on the links
+                mujoco.mj_step(m, d)
+                j += 1
+                if s == sub - 1 or j % record_every == 0:
+                    x = arm.state()
+            if d.warning[bad_qacc].number > 0 or not (np.abs(x).max() <= blowup and np.abs(state).max() <= blowup):
+                raise diverged(k + 1, build(r))
+            if progress and k % 1000 == 999:
+                bar.update(1000)
+    finally:
+        bar.close()
     if N % record_every == 0:                           # the end of the run: the law at T, as simulate() records it
         xc = ctrl.state
         u, _, sd = ctrl.derivative(N * dt, xc, **measure(x))
@@ -195,7 +243,7 @@ CONTROL_RATE_DEFAULT = 1e4
 
 
 def simulate_physics(physics, control_rate, plant, controller, reference, disturbance=None, *, T, dt, x0,
-                     record_every, blowup, settings, plant_changes, sampled, nominal) -> SimResult:
+                     record_every, blowup, settings, plant_changes, sampled, nominal, progress=False) -> SimResult:
     """simulate(..., physics=, control_rate=) for a physics other than ours: checks, then :func:`simulate_mujoco`."""
     if physics not in ("ours", "mujoco"):
         raise ValueError(f"physics: must be 'ours' or 'mujoco', got {physics!r}")
@@ -212,7 +260,8 @@ def simulate_physics(physics, control_rate, plant, controller, reference, distur
                          f"got {np.size(x0)}")
     return simulate_mujoco(plant, controller, reference, disturbance, T=T, dt=dt,
                            control_rate=CONTROL_RATE_DEFAULT if control_rate is None else control_rate,
-                           nominal=nominal, x0=x0, record_every=record_every, blowup=blowup, settings=settings)
+                           nominal=nominal, x0=x0, record_every=record_every, blowup=blowup, settings=settings,
+                           progress=progress)
 
 
 def mujoco_open_loop(plant, t, u, tau_d=None, *, x0=None, hold: str = "average", l2: float = 1.0) -> np.ndarray:

@@ -46,7 +46,8 @@ def plant_segments(plant, plant_changes, bounds) -> np.ndarray:
 def simulate(plant, controller, reference, disturbance: Disturbance | None = None, *, T: float = 3.0,
              dt: float | None = None, x0=None, record_every: int = 1, blowup: float = BLOWUP,
              settings: dict | None = None, rtol: float = 1e-6, plant_changes=(), sampled=None,
-             nominal=None, physics: str = "ours", control_rate: float | None = None) -> SimResult:
+             nominal=None, physics: str = "ours", control_rate: float | None = None,
+             progress: bool = False) -> SimResult:
     """Run the closed loop from t = 0 to T with RK4 steps no longer than ``dt``.
 
     dt: None chooses it from the closed loop's eigenvalues and ``rtol``
@@ -62,6 +63,8 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     the true plant (model error on the plant side otherwise).
     physics: ``ours`` (this engine) or ``mujoco`` (MuJoCo's plant, the controller sampled at
     ``control_rate`` Hz, default 10 kHz, torque held; dt is MuJoCo's timestep: simulation/mujoco_plant.py).
+    progress: a progress bar on stderr for a run on MuJoCo that takes more than 2 s (its loop is Python; our
+    compiled engine runs a paper-sized run in milliseconds and shows none).
     Raises :class:`DivergenceError` on blow-up; a wrong type raises an ArgumentTypeError (a TypeError and a
     ValueError) naming the argument, before anything runs.
     """
@@ -90,7 +93,7 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
         from .mujoco_plant import simulate_physics
         return simulate_physics(physics, control_rate, plant, controller, reference, disturbance, T=T, dt=dt, x0=x0,
                                 record_every=record_every, blowup=blowup, settings=settings,
-                                plant_changes=plant_changes, sampled=sampled, nominal=nominal)
+                                plant_changes=plant_changes, sampled=sampled, nominal=nominal, progress=progress)
     from .stepsize import choose_dt
     n = plant.n
     if not (np.isfinite(T) and T > 0):
