@@ -595,3 +595,64 @@ def test_mujoco_disturbance_is_tabulated_in_blocks_and_a_bar_is_offered(monkeypa
     mid = (np.arange(12000) + 0.5) * 1e-4
     np.testing.assert_array_equal(r.tau_d[:-1], real(dist, mid))     # the same torques as one table would give
     assert bars and bars[0]["total"] == 12000 and bars[0]["delay"] > 0
+
+
+# ---- an open-loop torque for simulate(), and the torque that was applied -----------------------------------
+def test_replaying_the_applied_torque_reproduces_q():
+    """A sampled-data run records the torque it held over each step (what was applied); fed back open loop,
+    through the same engine or through the plant alone, it reproduces q to 1e-9 rad."""
+    from flexjoint import OpenLoop, Sampled
+    from flexjoint.simulation import section6_disturbance
+    dist = section6_disturbance()
+    T, dt = 0.2, 1e-4
+    r1 = simulate(PLANT, RAOFTC(), REF, dist, T=T, dt=dt, sampled=Sampled(rate=1 / dt))
+    r2 = simulate(PLANT, OpenLoop((r1.t, r1.u), hold="zoh"), REF, dist, T=T, dt=dt, sampled=Sampled(rate=1 / dt))
+    assert np.abs(r2.q - r1.q).max() < 1e-9 and np.abs(r2.theta - r1.theta).max() < 1e-9
+    np.testing.assert_array_equal(r2.u, r1.u)                  # the replay records what it held: the same torque
+    x = PLANT.rest_state(np.zeros(2))
+    q = [x[:2]]
+    for k in range(len(r1.t) - 1):                              # the plant alone, u and tau_d held over each step
+        x = PLANT.step(x, r1.u[k], dt, r1.tau_d[k])
+        q.append(x[:2])
+    assert np.abs(np.array(q) - r1.q).max() < 1e-9
+
+
+def test_an_open_loop_callable_is_applied_at_every_rk4_stage():
+    from flexjoint import OpenLoop
+    from flexjoint.simulation.engine import time_grid
+    from flexjoint.simulation.simulate import stage_times
+
+    def f(t):
+        return [5.0 * np.sin(10.0 * t), 2.0 * np.cos(5.0 * t)]
+    T, dt = 0.1, 1e-4
+    r = simulate(PLANT, OpenLoop(f), REF, None, T=T, dt=dt)
+    np.testing.assert_allclose(r.u, [f(t) for t in r.t], rtol=0, atol=1e-12)   # u(t_k) recorded at the starts
+    st = stage_times(*time_grid(T, dt, []))
+    assert st.size == 2 * 1000 + 1
+    table = simulate(PLANT, OpenLoop((st, [f(t) for t in st]), hold="linear"), REF, None, T=T, dt=dt)
+    np.testing.assert_array_equal(table.x, r.x)                # exactly a table at every stage time
+    assert r.settings["controller"]["torque"] == "table of 2001 samples" and r.signals == {}
+
+
+@pytest.mark.parametrize("make, needle", [
+    (lambda OL: OL(([0.0, 0.1, 0.1], [[0, 0]] * 3)), "controller.torque: t must increase; t\\[2\\]"),
+    (lambda OL: OL(([0.0, 0.1], [[0, np.nan], [0, 0]])), "controller.torque: t and u must be finite"),
+    (lambda OL: OL(([0.0, 0.1], [[0, 0, 0]] * 2)), "controller.torque: u has 3 columns, the plant has 2"),
+    (lambda OL: OL(([0.0, 0.1], [[0, 0]] * 2), hold="zoh"), "controller.hold: 'zoh' holds each torque"),
+    (lambda OL: OL(([0.0, 0.1], [[0, 0]] * 2), hold="cubic"), "controller.hold: must be one of linear, zoh"),
+    (lambda OL: OL(lambda t: [np.nan, 0.0]), "controller.torque: u\\(t\\) at t = 0 s must be finite"),
+    (lambda OL: OL(lambda t: [0.0] * (2 if t < 0.01 else 3)), "the same number of torques at every t"),
+    (lambda OL: OL("abc"), "controller.torque: must be a table"),
+])
+def test_open_loop_refusals_name_the_key(make, needle):
+    from flexjoint import OpenLoop
+    with pytest.raises(ValueError, match=needle):
+        simulate(PLANT, make(OpenLoop), REF, None, T=0.02, dt=1e-4)
+
+
+def test_the_open_loop_input_is_not_offered_as_a_controller():
+    from flexjoint import OpenLoop
+    from flexjoint.controllers import registry
+    assert "open-loop" not in registry.names() and registry.get("open-loop").spec is OpenLoop
+    with pytest.raises(ValueError, match="controller.torque: a callable u\\(t\\) is tabulated on simulate"):
+        Controller(OpenLoop(np.sin), PLANT, REF)

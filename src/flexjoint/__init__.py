@@ -6,7 +6,7 @@ baseline RAC; see docs/fidelity.md for the equation-to-code map.
 """
 from importlib.metadata import PackageNotFoundError, version as _version
 
-from .controllers import RAC, RAOFTC, Controller, FeedbackLinearisation, PDGravity, SpongComposite
+from .controllers import RAC, RAOFTC, Controller, FeedbackLinearisation, OpenLoop, PDGravity, SpongComposite
 from .models import FlexibleJointPlant, two_link
 from .simulation import DivergenceError, SimResult, section6_disturbance, section6_reference, simulate
 from .simulation.sampled import Actuators, Sampled, Sensors
@@ -16,6 +16,6 @@ try:
     __version__ = _version("flexjoint")
 except PackageNotFoundError:          # a source tree that was never installed
     __version__ = "0.1.0"
-__all__ = ["RAC", "RAOFTC", "PDGravity", "SpongComposite", "FeedbackLinearisation", "Controller",
+__all__ = ["RAC", "RAOFTC", "OpenLoop", "PDGravity", "SpongComposite", "FeedbackLinearisation", "Controller",
            "FlexibleJointPlant", "two_link", "DivergenceError", "SimResult", "section6_disturbance",
            "section6_reference", "simulate", "Sampled", "Sensors", "Actuators", "load_scenario", "run_scenario"]

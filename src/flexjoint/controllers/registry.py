@@ -53,6 +53,10 @@ class Law:
     freeze: Callable | None = None    # (spec) -> spec with its adaptation held constant (Floquet test), or None
     conditions: Callable | None = None  # (plant, spec, q0) -> [stability.conditions.Condition], or None
     tuning_space: dict = field(default_factory=dict)   # scenario key -> (low, high): what `flexjoint tune` searches
+    listed: bool = True           # in names(): offered by scenarios, sweeps, compare, tune and the CLI; False for an
+                                  # input that is not a feedback law (controllers/open_loop.py), reached by get()
+    on_grid: Callable | None = None   # (spec, stage times, sampled) -> spec for one run of simulate(): a law whose
+                                      # parameters depend on the run's time grid (a tabulated u(t)), or None
     description: str = ""
     references: str = ""
     id: int = field(default=0)
@@ -102,8 +106,8 @@ def register(law: Law) -> Law:
 
 
 def names() -> list[str]:
-    """The registered controllers' names, in registration order."""
-    return list(_BY_NAME)
+    """The registered controllers' names, in registration order (the listed ones: not the open-loop input)."""
+    return [k for k, law in _BY_NAME.items() if law.listed]
 
 
 def get(name: str) -> Law:

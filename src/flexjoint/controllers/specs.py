@@ -8,6 +8,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from . import raoftc as _raoftc, rac as _rac, pd_gravity as _pdg, spong_composite as _spc, feedback_linearisation as _fl  # noqa: F401, I001, E501  (they register themselves, in this order)
+from . import open_loop as _ol  # noqa: F401, E402  (the open-loop input: registered, not listed)
 from .rac import RAC
 from .raoftc import RAOFTC
 from .registry import get, names

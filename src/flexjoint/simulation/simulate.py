@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._errors import ArgumentTypeError
-from ..controllers.registry import law_of
+from ..controllers.registry import law_of, law_of_spec
 from .disturbance import Disturbance
 from .._jit import call_with_dims
 from .engine import (STATUS_OK, allocate_outputs, initial_controller_state, law_dims, n_records, rk4_core, time_grid,
@@ -25,6 +25,19 @@ def real_number(name: str, v, unit: str, none_ok: bool = False):
         raise ArgumentTypeError(f"{name}: must be a real number{' in ' + unit if unit else ''}, got "
                                 f"{type(v).__name__} {v!r}")
     return float(v)
+
+
+def stage_times(bounds, steps) -> np.ndarray:
+    """Every time an RK4 stage of the run reads the law at: each step's start and middle, then the run's end
+    (the engine's own arithmetic, t0 + j h and + 0.5 h; a step's end is the next one's start)."""
+    out = []
+    for seg in range(len(steps)):
+        t0 = float(bounds[seg])
+        h = (float(bounds[seg + 1]) - t0) / int(steps[seg])
+        t = t0 + np.arange(int(steps[seg])) * h
+        out.append(np.column_stack([t, t + 0.5 * h]).ravel())
+    out.append(np.array([float(bounds[-1])]))
+    return np.concatenate(out)
 
 
 def plant_segments(plant, plant_changes, bounds) -> np.ndarray:
@@ -77,7 +90,6 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
                                                                                     np.floating)):
         raise ArgumentTypeError(f"record_every: must be a positive integer, got {type(record_every).__name__} "
                                 f"{record_every!r}")
-    from ..controllers.registry import law_of_spec
     from ..models.plant import FlexibleJointPlant
     if not isinstance(plant, FlexibleJointPlant):
         raise ArgumentTypeError(f"plant: must be a FlexibleJointPlant, got {type(plant).__name__}")
@@ -100,7 +112,9 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
         raise ValueError(f"simulation.T: must be a positive duration in s, got {T}")
     if dt is not None and not (np.isfinite(dt) and 0 < dt <= T):
         raise ValueError(f"simulation.dt: must be in (0, T = {T}] s, got {dt}")
-    choice = choose_dt(plant, controller, reference, disturbance, T=T, nominal=nominal,
+    bind = law_of_spec(controller).on_grid    # a law whose parameters depend on the run's time grid (open loop)
+    choice = choose_dt(plant, controller if bind is None else bind(controller, np.zeros(1), sampled is not None),
+                       reference, disturbance, T=T, nominal=nominal,
                        x0=None if x0 is None else np.asarray(x0, float)[:plant.state_size], rtol=rtol)
     if dt is None:
         dt = choice.dt
@@ -119,6 +133,9 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     pp = plant.kernel()
     if nominal is not None and nominal.n != n:
         raise ValueError("controller.nominal: the nominal model needs the plant's joints")
+    bounds, steps = time_grid(T, dt, disturbance.edges(T) + [float(tc) for tc, _ in plant_changes])
+    if bind is not None:
+        controller = bind(controller, stage_times(bounds, steps), sampled is not None)
     lp = controller.kernel(nominal or plant)
     rp = reference.kernel()
     n_par = int(lp[4])
@@ -136,7 +153,6 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     if not np.all(np.isfinite(x0_full)):
         raise ValueError("simulation.x0: must be finite")
 
-    bounds, steps = time_grid(T, dt, disturbance.edges(T) + [float(tc) for tc, _ in plant_changes])
     levels = np.array([disturbance.level(0.5 * (a + b)) for a, b in zip(bounds[:-1], bounds[1:])])
     dp = np.concatenate(disturbance.sine_arrays())
     PPs = plant_segments(plant, plant_changes, bounds)
