@@ -656,3 +656,9 @@ def test_the_open_loop_input_is_not_offered_as_a_controller():
     assert "open-loop" not in registry.names() and registry.get("open-loop").spec is OpenLoop
     with pytest.raises(ValueError, match="controller.torque: a callable u\\(t\\) is tabulated on simulate"):
         Controller(OpenLoop(np.sin), PLANT, REF)
+
+
+def test_every_study_of_study_list_is_in_docs_studies():
+    from flexjoint.studies.catalogue import study_names
+    text = (Path(__file__).resolve().parents[1] / "docs" / "studies.md").read_text()
+    assert [n for n in study_names() if f"(`flexjoint study {n}`)" not in text] == []
