@@ -1,6 +1,7 @@
 """Hostile input: every bad input is refused with one line per problem (exit 2) before any work, nothing is
 written, sweeps count their failures, outputs land only where asked, and the docs stand on their own."""
 import json
+import math
 import os
 import re
 import subprocess
@@ -485,3 +486,160 @@ def test_warnings_are_one_line_each(tmp_path):
         warnings.simplefilter("ignore")
         main(["scenarios"])
     assert warnings.formatwarning is before                 # main() leaves the caller's warning format alone
+
+
+# --- property-based: random URDF robots (mass, inertia, axis, joint types, limits) ------------------------------
+_urdf_numbers = st.one_of(st.floats(-10.0, 10.0), st.sampled_from([0.0, -0.0, 1e-12, 1e12, float("nan"),
+                                                                   float("inf"), -float("inf"), -1.0]))
+_JOINT_TYPES = ["revolute"] * 9 + ["continuous", "prismatic", "planar", "fixed", "floating"]
+
+
+@st.composite
+def _urdf(draw):
+    """A chain of 1-3 moving links, each number drawn from finite, extreme and non-finite values."""
+    def num(good=st.floats(-1.0, 1.0)):
+        bad = draw(st.integers(0, 40)) == 17                  # each number sensible, about one in 40 not
+        v = draw(_urdf_numbers if bad else good)
+        return repr(float(v)) if not math.isnan(v) else "nan"
+    joints, links = [], ['  <link name="base"/>']
+    parent = "base"
+    for i in range(draw(st.integers(1, 3))):
+        jt = draw(st.sampled_from(_JOINT_TYPES))
+        axis = draw(st.sampled_from(["0 0 1", "0 -1 0", "1 1 0", "0.6 0.8 0"] * 4 + ["0 0 0", "nan 0 1"]))
+        lo, hi = num(st.floats(-3.0, -0.5)), num(st.floats(0.5, 3.0))
+        m = num(st.floats(0.01, 5.0))
+        a, b = draw(st.floats(0.05, 1.0)), draw(st.floats(0.05, 1.0))
+        ixx, iyy = num(st.just(a)), num(st.just(b))
+        izz = num(st.floats(abs(a - b) + 1e-3, a + b))              # principal moments that make a body
+        ixy = num(st.just(0.0))
+        ox = num(st.floats(0.0, 1.0))
+        joints.append(f'  <joint name="j{i + 1}" type="{jt}"><parent link="{parent}"/><child link="l{i + 1}"/>'
+                      f'<origin xyz="{ox} 0 0" rpy="0 0 0"/><axis xyz="{axis}"/>'
+                      f'<limit lower="{lo}" upper="{hi}" effort="{num(st.floats(1.0, 100.0))}" velocity="10"/>'
+                      '</joint>')
+        links.append(f'  <link name="l{i + 1}"><inertial><origin xyz="0.3 0 0" rpy="0 0 0"/><mass value="{m}"/>'
+                     f'<inertia ixx="{ixx}" ixy="{ixy}" ixz="0" iyy="{iyy}" iyz="0" izz="{izz}"/></inertial>'
+                     f'</link>')
+        parent = f"l{i + 1}"
+    text = '<?xml version="1.0"?>\n<robot name="fuzz">\n' + "\n".join(links + joints) + "\n</robot>\n"
+    cut = draw(st.sampled_from([None] * 20 + [0, 40, -30]))             # sometimes a truncated or empty file
+    return text if cut is None else text[:cut]
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                 HealthCheck.function_scoped_fixture])
+@given(_urdf())
+def test_random_urdf_robots_load_cleanly_or_are_refused_in_one_line(tmp_path, capfd, monkeypatch, text):
+    """Every URDF either loads (a finite arm whose M(q) at q = 0 is positive definite) or is refused with one
+    ValueError line naming the file and its link or joint, and nothing of Pinocchio's reaches stderr."""
+    pytest.importorskip("pinocchio")
+    from flexjoint.models.urdf import load_urdf
+    monkeypatch.setenv("FLEXJOINT_COMPILE_HELPER", "0")          # no compile helper for robots that load
+    f = tmp_path / "fuzz.urdf"
+    f.write_text(text)
+    try:
+        arm = load_urdf(f)
+    except ValueError as exc:
+        msg = str(exc)
+        assert "\n" not in msg and msg, msg
+        assert msg.startswith("urdf: fuzz.urdf") or re.match(r"joint 'j\d' is a \w+ joint \(URDF type=", msg), msg
+        if msg.startswith("urdf: fuzz.urdf: "):
+            assert re.match(r"urdf: fuzz.urdf: (link|joint) '(l|j)\d'|urdf: fuzz.urdf: the (root|arm|robot)",
+                            msg) or "a <" in msg, msg
+    else:
+        assert arm.n >= 1 and np.all(np.isfinite(arm.pi)) and np.all(np.isfinite(arm.mc()))
+        assert all(abs(np.linalg.norm(a) - 1.0) < 1e-12 for a in arm.axes)
+    out, err = capfd.readouterr()
+    assert err == "", err
+
+
+# --- property-based: the standalone Controller's arguments (types, shapes, finite extremes, out) -------------------
+_CTRL_NAMES = ("t", "q", "theta", "dt", "qdot", "thetadot", "q_d", "q_d_dot", "q_d_ddot", "out")
+_scalars = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10, 10 ** 6),
+                     st.sampled_from([0.0, 1e-4, 1e-3, 1.0, 1e300, -1e-4, True, "0.1", 1j, None]))
+_entries = st.one_of(st.floats(-1.0, 1.0), st.sampled_from([0.0, 1e150, -1e7, float("nan"), float("inf")]))
+
+
+@st.composite
+def _ctrl_value(draw, kind):
+    if kind in ("t", "dt"):
+        return draw(_scalars)
+    shape = draw(st.sampled_from([(2,), (2,), (2,), (3,), (2, 1), ()]))
+    dtype = draw(st.sampled_from([float, float, float, np.float32, int, complex, bool]))
+    vals = draw(st.lists(_entries, min_size=int(np.prod(shape)), max_size=int(np.prod(shape))))
+    with np.errstate(all="ignore"):
+        a = np.array(vals, dtype=float).reshape(shape)
+        try:
+            a = a.astype(dtype)
+        except (OverflowError, ValueError):
+            pass
+    if kind == "out" and draw(st.booleans()):
+        a = np.zeros(2)
+        a.flags.writeable = False
+    return draw(st.sampled_from([a, a.tolist() if isinstance(a, np.ndarray) else a, "ab", None]))
+
+
+@st.composite
+def _ctrl_calls(draw):
+    calls = []
+    for _ in range(draw(st.integers(1, 4))):
+        kw = {}
+        for k in draw(st.lists(st.sampled_from(_CTRL_NAMES), min_size=1, max_size=3, unique=True)):
+            kw[k] = draw(_ctrl_value(k))
+        calls.append(kw)
+    return draw(st.sampled_from(["bound", "online"])), draw(st.sampled_from(["ra-oftc", "rac"])), calls
+
+
+def _ctrl_view(c):
+    return (c.state.copy(), c.u, {k: v.copy() for k, v in c.signals.items()}, c.t)
+
+
+def _same_view(a, b):
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+    assert a[3] == b[3] and a[2].keys() == b[2].keys()
+    for k in a[2]:
+        np.testing.assert_array_equal(a[2][k], b[2][k])
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_ctrl_calls())
+def test_random_controller_calls_are_clean_or_refused_leaving_the_state_as_a_twin(m):
+    """A valid call equals the twin's; a bad one is one line naming an argument and leaves the controller
+    bit-identical to a twin that never saw it (state, torque, signals, time), so the next call agrees."""
+    from flexjoint import RAC, RAOFTC, Controller, FlexibleJointPlant, section6_reference, two_link
+    mode, law, calls = m
+    plant = FlexibleJointPlant(two_link(), K=1e4)
+    ref = section6_reference()
+    spec = RAOFTC(reading="implementable") if law == "ra-oftc" else RAC()
+    c, twin = (Controller(spec, plant, ref if mode == "bound" else None) for _ in range(2))
+    x = plant.rest_state(np.zeros(2))
+    base = dict(q=x[:2].copy(), theta=x[2:4].copy())
+    if law == "rac":
+        base.update(qdot=np.zeros(2), thetadot=np.zeros(2))
+    if mode == "online":
+        qd, qdd, qddd = ref(0.0)
+        base.update(q_d=qd, q_d_dot=qdd, q_d_ddot=qddd)
+    for cc in (c, twin):
+        cc.reset(0.0, **base)
+    t = 0.0
+    for kw in calls:
+        args = {**base, "t": t, "dt": 1e-4, **kw}
+        if args.get("out", 0) is None:
+            args.pop("out")
+        before = _ctrl_view(c)
+        try:
+            u = c.step(**args)
+        except ValueError as exc:                        # (ArgumentTypeError is one too)
+            msg = str(exc)
+            assert "\n" not in msg and msg.split(":")[0] in _CTRL_NAMES + ("step",), msg
+            _same_view(_ctrl_view(c), before)
+            _same_view(_ctrl_view(c), _ctrl_view(twin))
+            continue
+        b = twin.step(**args)
+        np.testing.assert_array_equal(u, b)
+        assert np.all(np.isfinite(u)) and np.all(np.isfinite(c.state))
+        t = args["t"] + args["dt"]
+    # the next valid call returns what the twin returns
+    args = {**base, "t": t, "dt": 1e-4}
+    np.testing.assert_array_equal(c.step(**args), twin.step(**args))

@@ -82,6 +82,7 @@ BAD_URDFS = [
     (dict(jt="continuous"), r"joint 'j1' is a continuous joint \(URDF type=\"continuous\"\)"),
     (dict(jt="prismatic"), r"joint 'j1' is a prismatic joint \(URDF type=\"prismatic\"\)"),
     (dict(jt="hinge"), r"joint 'j1': type='hinge' is not a URDF joint type"),
+    (dict(jt="fixed"), r"the robot has no joint that moves \(every joint is fixed\)"),
 ]
 MALFORMED = [(b"", "r.urdf is empty"), (b"hello world", "r.urdf is not well-formed XML"),
              (bytes(range(256)), "r.urdf is not well-formed XML"),
@@ -662,3 +663,33 @@ def test_every_study_of_study_list_is_in_docs_studies():
     from flexjoint.studies.catalogue import study_names
     text = (Path(__file__).resolve().parents[1] / "docs" / "studies.md").read_text()
     assert [n for n in study_names() if f"(`flexjoint study {n}`)" not in text] == []
+
+
+def test_a_real_ctrl_c_in_a_sweep_is_one_line_and_exit_130(tmp_path):
+    """SIGINT while a sweep runs (from a terminal's Ctrl-C): exit 130 and one visible line that says how to
+    resume; the rerun finishes only what is missing."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    vals = ", ".join(str(1000.0 + 10 * i) for i in range(600))
+    f = tmp_path / "big.toml"
+    f.write_text(f'base = "paper"\n[set]\n"simulation.T" = 1.0\n[grid]\n"plant.stiffness" = [{vals}]\n')
+    p = subprocess.Popen([sys.executable, "-m", "flexjoint", "sweep", str(f), "--out", str(tmp_path / "s.parquet"),
+                          "--chunk", "4"], stderr=subprocess.PIPE, stdout=subprocess.PIPE,
+                         env=dict(os.environ, MPLBACKEND="Agg"))     # bytes: text mode would turn the bar's \r into \n
+    parts = tmp_path / "s.parquet.parts"
+    for _ in range(6000):                             # until the first part is written (no timing assertion)
+        if p.poll() is not None or (parts.is_dir() and any(parts.glob("part-*.parquet"))):
+            break
+        time.sleep(0.05)
+    if p.poll() is not None:
+        pytest.skip("the sweep finished before it could be interrupted")
+    os.kill(p.pid, signal.SIGINT)
+    out, err = p.communicate(timeout=300)
+    err = err.decode()
+    shown = [ln.split("\r")[-1] for ln in err.split("\n") if ln.split("\r")[-1].strip()]
+    assert p.returncode == 130, err
+    assert shown == ["flexjoint: interrupted; rerun the same command to resume (finished runs are kept)"], err
+    assert "Traceback" not in err

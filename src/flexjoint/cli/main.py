@@ -493,6 +493,12 @@ def main(argv=None) -> int:
     warnings.formatwarning = _one_line_warning       # for this call only (main() may run inside a program)
     try:
         return _main(argv)
+    except KeyboardInterrupt:                        # Ctrl-C, while parsing, loading or running: one line
+        words = [str(a) for a in (sys.argv[1:] if argv is None else argv) if not str(a).startswith("-")]
+        resumes = bool(words) and words[0] in ("sweep", "compare", "study")
+        print("flexjoint: interrupted; " + ("rerun the same command to resume (finished runs are kept)" if resumes
+              else "nothing was written"), file=sys.stderr)
+        return EXIT_INTERRUPTED
     finally:
         warnings.formatwarning = shown
 
@@ -505,11 +511,6 @@ def _main(argv) -> int:
                     "sweep": _cmd_sweep, "plot": _cmd_plot, "study": _cmd_study, "check": _cmd_check,
                     "tune": _cmd_tune, "compare": _cmd_compare}
         return commands[args.command](args)
-    except KeyboardInterrupt:
-        resumes = args.command in ("sweep", "compare", "study")
-        print("flexjoint: interrupted; " + ("rerun the same command to resume (finished runs are kept)" if resumes
-              else "nothing was written"), file=sys.stderr)
-        return EXIT_INTERRUPTED
     except DivergenceError as exc:
         print(f"flexjoint: error: {exc}", file=sys.stderr)
         return EXIT_DIVERGED

@@ -252,6 +252,8 @@ class Controller:
         if type(v) is np.ndarray and v.dtype is _F64 and v.shape == self._shape and v.strides == (8,):
             return v
         if v is None:
+            if k < 2:                                 # q and theta are always measured
+                raise ArgumentTypeError(f"{_INPUTS[k]}: must be {self.n} real numbers in {_UNITS[k]}, got None")
             return None
         try:
             a = np.asarray(v)
@@ -391,6 +393,9 @@ class Controller:
         t, dt = args[12], args[13]
         if dt != self._dt_ok and 0.0 < dt < math.inf:
             self._check_dt(dt)
+        if not (t + dt > t) and dt > 0.0 and abs(t) < math.inf:
+            raise ValueError(f"dt: {dt!r} s is below the resolution of t = {t!r} s (t + dt rounds to t); count "
+                             "time from a nearer origin")
         tn = self._t_next
         if tn is not None and abs(t - tn) > 1e-6 * self._dt_last and abs(t) < math.inf and self._meta[1]:
             raise ValueError(f"t: the last step held its torque over [{float(self._meta[0])!r}, {tn!r}) s and "

@@ -511,6 +511,9 @@ def load_urdf(path, locked=(), gravity: float = 9.81, name: str | None = None) -
     one line naming the link or the joint, and Pinocchio's own diagnostics are silenced."""
     types: dict = {}
     model = pinocchio_model(path, locked, gravity, types)
+    if model.njoints < 2:
+        raise ValueError(f"urdf: {Path(path).name}: the robot has no joint that moves (every joint is fixed"
+                         f"{' or locked' if locked else ''}); an arm needs a revolute joint")
     if all(model.joints[j].shortname() in _REVOLUTE for j in range(1, model.njoints)):
         _check_moving_inertia(model, Path(path).name)       # (a joint of another type is named just below)
     return ArmModel.from_pinocchio(model, name or Path(path).stem, urdf_types=types)
