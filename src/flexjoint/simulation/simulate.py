@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..controllers.registry import law_of
+from .._errors import ArgumentTypeError
+from ..controllers.registry import law_of, law_of_spec
 from .disturbance import Disturbance
 from .._jit import call_with_dims
 from .engine import (STATUS_OK, allocate_outputs, initial_controller_state, law_dims, n_records, rk4_core, time_grid,
@@ -13,6 +14,30 @@ from .result import DivergenceError, SimResult, state_names
 
 #: Any state beyond this magnitude counts as a blow-up (rad, rad/s, Nm estimates).
 BLOWUP = 1.0e6
+
+
+def real_number(name: str, v, unit: str, none_ok: bool = False):
+    """``v`` as a float when it is a real number (int, float or a numpy scalar of those), else an
+    ArgumentTypeError naming ``name`` (a string, a bool, a complex is not a number)."""
+    if v is None and none_ok:
+        return None
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise ArgumentTypeError(f"{name}: must be a real number{' in ' + unit if unit else ''}, got "
+                                f"{type(v).__name__} {v!r}")
+    return float(v)
+
+
+def stage_times(bounds, steps) -> np.ndarray:
+    """Every time an RK4 stage of the run reads the law at: each step's start and middle, then the run's end
+    (the engine's own arithmetic, t0 + j h and + 0.5 h; a step's end is the next one's start)."""
+    out = []
+    for seg in range(len(steps)):
+        t0 = float(bounds[seg])
+        h = (float(bounds[seg + 1]) - t0) / int(steps[seg])
+        t = t0 + np.arange(int(steps[seg])) * h
+        out.append(np.column_stack([t, t + 0.5 * h]).ravel())
+    out.append(np.array([float(bounds[-1])]))
+    return np.concatenate(out)
 
 
 def plant_segments(plant, plant_changes, bounds) -> np.ndarray:
@@ -34,7 +59,8 @@ def plant_segments(plant, plant_changes, bounds) -> np.ndarray:
 def simulate(plant, controller, reference, disturbance: Disturbance | None = None, *, T: float = 3.0,
              dt: float | None = None, x0=None, record_every: int = 1, blowup: float = BLOWUP,
              settings: dict | None = None, rtol: float = 1e-6, plant_changes=(), sampled=None,
-             nominal=None, physics: str = "ours", control_rate: float | None = None) -> SimResult:
+             nominal=None, physics: str = "ours", control_rate: float | None = None,
+             progress: bool = False) -> SimResult:
     """Run the closed loop from t = 0 to T with RK4 steps no longer than ``dt``.
 
     dt: None chooses it from the closed loop's eigenvalues and ``rtol``
@@ -50,20 +76,45 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     the true plant (model error on the plant side otherwise).
     physics: ``ours`` (this engine) or ``mujoco`` (MuJoCo's plant, the controller sampled at
     ``control_rate`` Hz, default 10 kHz, torque held; dt is MuJoCo's timestep: simulation/mujoco_plant.py).
-    Raises :class:`DivergenceError` on blow-up.
+    progress: a progress bar on stderr for a run on MuJoCo that takes more than 2 s (its loop is Python; our
+    compiled engine runs a paper-sized run in milliseconds and shows none).
+    Raises :class:`DivergenceError` on blow-up; a wrong type raises an ArgumentTypeError (a TypeError and a
+    ValueError) naming the argument, before anything runs.
     """
+    T = real_number("T", T, "s")
+    dt = real_number("dt", dt, "s", none_ok=True)
+    control_rate = real_number("control_rate", control_rate, "Hz", none_ok=True)
+    blowup = real_number("blowup", blowup, "")
+    rtol = real_number("rtol", rtol, "")
+    if isinstance(record_every, (bool, np.bool_)) or not isinstance(record_every, (int, float, np.integer,
+                                                                                    np.floating)):
+        raise ArgumentTypeError(f"record_every: must be a positive integer, got {type(record_every).__name__} "
+                                f"{record_every!r}")
+    from ..models.plant import FlexibleJointPlant
+    if not isinstance(plant, FlexibleJointPlant):
+        raise ArgumentTypeError(f"plant: must be a FlexibleJointPlant, got {type(plant).__name__}")
+    law_of_spec(controller)                     # a registered law's parameters, or a one-line ValueError
+    if not hasattr(reference, "kernel"):
+        raise ArgumentTypeError(f"reference: must be a reference of flexjoint.simulation (section6_reference(), "
+                                f"SumOfSines, Quintic, SampledReference), got {type(reference).__name__}")
+    if disturbance is not None and not isinstance(disturbance, Disturbance):
+        raise ArgumentTypeError(f"disturbance: must be a Disturbance or None, got {type(disturbance).__name__}")
+    if not isinstance(physics, str):
+        raise ArgumentTypeError(f"physics: must be 'ours' or 'mujoco', got {type(physics).__name__} {physics!r}")
     if physics != "ours" or control_rate is not None:
         from .mujoco_plant import simulate_physics
         return simulate_physics(physics, control_rate, plant, controller, reference, disturbance, T=T, dt=dt, x0=x0,
                                 record_every=record_every, blowup=blowup, settings=settings,
-                                plant_changes=plant_changes, sampled=sampled, nominal=nominal)
+                                plant_changes=plant_changes, sampled=sampled, nominal=nominal, progress=progress)
     from .stepsize import choose_dt
     n = plant.n
     if not (np.isfinite(T) and T > 0):
         raise ValueError(f"simulation.T: must be a positive duration in s, got {T}")
     if dt is not None and not (np.isfinite(dt) and 0 < dt <= T):
         raise ValueError(f"simulation.dt: must be in (0, T = {T}] s, got {dt}")
-    choice = choose_dt(plant, controller, reference, disturbance, T=T, nominal=nominal,
+    bind = law_of_spec(controller).on_grid    # a law whose parameters depend on the run's time grid (open loop)
+    choice = choose_dt(plant, controller if bind is None else bind(controller, np.zeros(1), sampled is not None),
+                       reference, disturbance, T=T, nominal=nominal,
                        x0=None if x0 is None else np.asarray(x0, float)[:plant.state_size], rtol=rtol)
     if dt is None:
         dt = choice.dt
@@ -82,6 +133,9 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     pp = plant.kernel()
     if nominal is not None and nominal.n != n:
         raise ValueError("controller.nominal: the nominal model needs the plant's joints")
+    bounds, steps = time_grid(T, dt, disturbance.edges(T) + [float(tc) for tc, _ in plant_changes])
+    if bind is not None:
+        controller = bind(controller, stage_times(bounds, steps), sampled is not None)
     lp = controller.kernel(nominal or plant)
     rp = reference.kernel()
     n_par = int(lp[4])
@@ -99,7 +153,6 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     if not np.all(np.isfinite(x0_full)):
         raise ValueError("simulation.x0: must be finite")
 
-    bounds, steps = time_grid(T, dt, disturbance.edges(T) + [float(tc) for tc, _ in plant_changes])
     levels = np.array([disturbance.level(0.5 * (a + b)) for a, b in zip(bounds[:-1], bounds[1:])])
     dp = np.concatenate(disturbance.sine_arrays())
     PPs = plant_segments(plant, plant_changes, bounds)
