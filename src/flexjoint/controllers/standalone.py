@@ -19,6 +19,8 @@ ValueError naming the argument, and the controller is left exactly as it was.
 from __future__ import annotations
 
 import math
+from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 
@@ -33,6 +35,26 @@ from .registry import law_of
 _F64 = np.dtype(float)
 _INPUTS = ("q", "theta", "qdot", "thetadot", "q_d", "q_d_dot", "q_d_ddot")
 _UNITS = ("rad", "rad", "rad/s", "rad/s", "rad", "rad/s", "rad/s^2")
+
+
+class StepArrays(NamedTuple):
+    """What controllers/discrete.py::controller_step reads and writes besides the time and the measurement
+    (:meth:`Controller.step_arrays`): its leading arguments in order, then where u lies in ``w`` and the last
+    arguments, ``dims`` = (law id, kind, n, n_par, n_mc)."""
+
+    method: int
+    lp: np.ndarray
+    rp: np.ndarray
+    ref_given: int
+    xc: np.ndarray
+    dxc: np.ndarray
+    sig: np.ndarray
+    w: np.ndarray
+    scratch: np.ndarray
+    rates: np.ndarray
+    meta: np.ndarray
+    u: int
+    dims: tuple
 
 
 class Controller:
@@ -79,11 +101,25 @@ class Controller:
         u = self._w[self._wl.u:self._wl.u + n]
         u.flags.writeable = False
         self._u_view = u
+
+    @cached_property
+    def _entry(self):
+        """The compiled controller_step for this law and robot, compiled (or loaded from the cache) on the first
+        step or reset: a compiled loop that calls controller_step itself (:meth:`step_arrays`) never needs it."""
         nan = self._nan
-        self._entry = literal_entry(controller_step, (
+        return literal_entry(controller_step, (
             self._method, self.kernel, self._rp, 0, self._xc, self._dxc, self._sig, self._w, self._scratch,
             self._rates, self._meta, 0.0, 1.0, 0, nan, nan, nan, nan, nan, nan, nan, *self._dims),
             tuple(range(21, 26)))
+
+    def step_arrays(self) -> StepArrays:
+        """The arrays of this controller's compiled step, for a compiled loop that calls
+        controllers/discrete.py::controller_step itself (simulation/mujoco_plant.py): they ARE this controller's
+        state and work space, so what the loop does, the controller shows (state, u, signals, t).  Call
+        :meth:`reset` (``evaluate=False`` is enough) first."""
+        return StepArrays(self._method, self.kernel, self._rp, 0 if self._ref_fn is None and self.reference is not
+                          None else 1, self._xc, self._dxc, self._sig, self._w, self._scratch, self._rates,
+                          self._meta, self._wl.u, self._dims)
 
     # ---- named views of the state
     @property
@@ -257,15 +293,22 @@ class Controller:
             w[wl.ref:wl.ref + 3 * n] = np.concatenate(self.reference(args[11]))
         return args
 
-    def reset(self, t, q, theta, qdot=None, thetadot=None, q_d=None, q_d_dot=None, q_d_ddot=None) -> np.ndarray:
+    def reset(self, t, q, theta, qdot=None, thetadot=None, q_d=None, q_d_dot=None, q_d_ddot=None, *,
+              evaluate: bool = True) -> np.ndarray | None:
         """Reset from the first measurement (the filter starts of docs/fidelity.md); returns the torque at t
-        (a copy).  The next step may be at this same t."""
+        (a copy).  The next step may be at this same t.  ``evaluate=False``: the state only, no torque (None),
+        for a compiled loop whose first step evaluates the law (:meth:`step_arrays`)."""
         args = self._load_checked(self._w, t, q, theta, qdot, thetadot, q_d, q_d_dot, q_d_ddot, copy=False)
         xc = np.zeros_like(self._xc)
         law_initial_state(self.kernel, xc, self._w, self._wl)
         if not np.all(np.isfinite(xc)):
             raise ValueError("q: the first measurement gives a non-finite controller state")
         self._xc[:] = xc
+        if not evaluate:
+            self._meta[0] = args[11]
+            self._meta[1] = 1.0
+            self._meta[3] = 1.0
+            return None
         status = self._entry(*args)                   # u and the signals at t, no advance
         assert status == 0, status
         self._meta[1] = 1.0

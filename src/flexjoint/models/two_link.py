@@ -11,7 +11,7 @@ Where each number comes from:
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -32,7 +32,9 @@ class RigidModel:
 
     ``kind`` selects the compiled kernels (models/rigid.py); ``P`` are the
     identifiable parameters, ``mc`` the constants that are not estimated.
-    ``J`` is the default motor inertia of this robot.
+    ``J`` is the default motor inertia of this robot.  ``arm``: the ArmModel (models/urdf.py) whose file this
+    model was read from, when it was (MuJoCo builds its bodies from that file, models/mujoco_model.py); not
+    part of the model's identity, and dropped by :meth:`with_P` for another P.
     """
 
     kind: int
@@ -41,6 +43,7 @@ class RigidModel:
     mc: tuple[float, ...]
     J: tuple[float, ...]
     name: str
+    arm: object = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -54,7 +57,7 @@ class RigidModel:
         P = tuple(float(v) for v in P)
         if len(P) != self.n_par:
             raise ValueError(f"plant.P: needs {self.n_par} entries, got {len(P)}")
-        return RigidModel(self.kind, self.n, P, self.mc, self.J, self.name)
+        return RigidModel(self.kind, self.n, P, self.mc, self.J, self.name, self.arm if P == self.P else None)
 
     # Python-side evaluation (tests, docs, users); the kernels do the work, with the kind compiled in
     # as the engine's kernels have it (one compilation serves both).

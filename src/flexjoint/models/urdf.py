@@ -23,9 +23,17 @@ Only revolute joints are accepted for now: a continuous (unbounded), prismatic,
 planar, floating or other joint is refused with a one-line ValueError that
 names it; joints named in ``locked`` are first removed by
 ``pin.buildReducedModel`` at q = 0 (their bodies merged into their parents).
+
+An MJCF file (MuJoCo's format) is read the same way, by ``pin.buildModelFromMJCF``
+(:func:`load_mjcf`); its joints' armature, damping, friction, springs and limits are
+not part of the rigid model (the flexible-joint plant's J, K, D replace them).
+The ``ArmModel`` keeps where it was read from (``source``: the format, the file's
+absolute path, the locked joints and a hash of the file), so that MuJoCo can build
+the same robot from the same file (models/mujoco_model.py).
 """
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -66,6 +74,9 @@ class ArmModel:
     upper: tuple[float, ...] = ()
     velocity_limit: tuple[float, ...] = ()
     effort_limit: tuple[float, ...] = ()
+    #: where the arm was read from: (format "urdf" or "mjcf", absolute path, locked joints, sha1 of the file);
+    #: () for an arm built otherwise, or whose parameters were changed (with_pi)
+    source: tuple = ()
 
     def __post_init__(self):
         n = self.n
@@ -112,7 +123,7 @@ class ArmModel:
             raise ValueError(f"ArmModel.pi: needs {self.n_par} entries, got {len(pi)}")
         return ArmModel(self.name, self.n, self.joint_names, self.parents, self.rotations, self.translations,
                         self.axes, pi, self.gravity, self.lower, self.upper, self.velocity_limit,
-                        self.effort_limit)
+                        self.effort_limit, self.source if pi == self.pi else ())
 
     @cached_property
     def base_parameters(self):
@@ -137,11 +148,11 @@ class ArmModel:
             raise ValueError(f"plant.J: needs 1 or {n} positive entries (motor inertias, kg m^2), got {Jv.tolist()}")
         mc = self.mc()
         if not base:
-            return RigidModel(NDOF, n, tuple(self.pi), tuple(mc), tuple(Jv), name or self.name)
+            return RigidModel(NDOF, n, tuple(self.pi), tuple(mc), tuple(Jv), name or self.name, self)
         bp = self.base_parameters
         mcb = np.concatenate([mc, [bp.rank], np.asarray(bp.columns, float)])
         return RigidModel(NDOF_BASE, n, tuple(float(v) for v in bp.reduce(self.pi)), tuple(mcb), tuple(Jv),
-                          name or f"{self.name} (base parameters)")
+                          name or f"{self.name} (base parameters)", self)
 
     # ---- Python-side evaluation (tests, docs, users) ---------------------------------------------
     # The kernels do the work, called with n as an ordinary int: one compilation serves every robot.
@@ -224,8 +235,9 @@ class ArmModel:
 
     # ---- construction -------------------------------------------------------------------------
     @classmethod
-    def from_pinocchio(cls, model, name: str | None = None) -> "ArmModel":
-        """Pack a ``pinocchio.Model`` whose joints are all revolute (else a one-line ValueError naming the joint)."""
+    def from_pinocchio(cls, model, name: str | None = None, source: tuple = ()) -> "ArmModel":
+        """Pack a ``pinocchio.Model`` whose joints are all revolute (else a one-line ValueError naming the joint);
+        ``source``: where it was read from (the ``source`` field)."""
         names = [str(s) for s in model.names]
         n = model.njoints - 1
         if n < 1:
@@ -260,7 +272,7 @@ class ArmModel:
 
         arm = cls(name or str(model.name), n, tuple(names[1:]), tuple(parents), tuple(rots), tuple(trans),
                   tuple(axes), tuple(pi), g, lim(model.lowerPositionLimit), lim(model.upperPositionLimit),
-                  lim(model.velocityLimit), lim(model.effortLimit))
+                  lim(model.velocityLimit), lim(model.effortLimit), tuple(source))
         _compile_beside()
         return arm
 
@@ -292,23 +304,37 @@ def _v(x, n) -> np.ndarray:
     return x
 
 
-def pinocchio_model(path, locked=(), gravity: float = 9.81):
-    """The ``pinocchio.Model`` of the URDF at ``path``, the joints named in ``locked`` removed
-    (``pin.buildReducedModel`` at the neutral configuration), gravity (0, 0, -gravity)."""
-    pin = _pin()
+def file_hash(path) -> str:
+    """sha1 of the file at ``path`` (ArmModel.source: MuJoCo checks that it reads the file Pinocchio read)."""
+    return hashlib.sha1(Path(path).read_bytes()).hexdigest()
+
+
+def _check_inputs(path, gravity, what):
     path = Path(path)
     if not path.is_file():
-        raise ValueError(f"urdf: no such file {str(path)!r}")
+        raise ValueError(f"{what}: no such file {str(path)!r}")
     if not (np.isfinite(gravity) and gravity >= 0):
         raise ValueError(f"gravity: must be a finite magnitude >= 0 in m/s^2, got {gravity}")
-    model = pin.buildModelFromUrdf(str(path))
+    return path
+
+
+def _lock(model, locked, path):
     locked = tuple(locked)
     if locked:
         missing = [j for j in locked if not model.existJointName(j)]
         if missing:
-            raise ValueError(f"locked: no joint named {missing[0]!r} in {path.name}")
+            raise ValueError(f"locked: no joint named {missing[0]!r} in {Path(path).name}")
         ids = [model.getJointId(j) for j in locked]
-        model = pin.buildReducedModel(model, ids, pin.neutral(model))
+        model = _pin().buildReducedModel(model, ids, _pin().neutral(model))
+    return model
+
+
+def pinocchio_model(path, locked=(), gravity: float = 9.81):
+    """The ``pinocchio.Model`` of the URDF at ``path``, the joints named in ``locked`` removed
+    (``pin.buildReducedModel`` at the neutral configuration), gravity (0, 0, -gravity)."""
+    pin = _pin()
+    path = _check_inputs(path, gravity, "urdf")
+    model = _lock(pin.buildModelFromUrdf(str(path)), locked, path)
     model.gravity.linear = np.array([0.0, 0.0, -float(gravity)])
     return model
 
@@ -317,4 +343,41 @@ def load_urdf(path, locked=(), gravity: float = 9.81, name: str | None = None) -
     """The ``ArmModel`` of the URDF at ``path`` (revolute joints; ``locked`` joints removed, e.g. a
     gripper's fingers), with gravity (0, 0, -gravity) in the base frame (URDF: z up)."""
     model = pinocchio_model(path, locked, gravity)
-    return ArmModel.from_pinocchio(model, name or Path(path).stem)
+    p = Path(path).resolve()
+    return ArmModel.from_pinocchio(model, name or Path(path).stem, ("urdf", str(p), tuple(locked), file_hash(p)))
+
+
+def pinocchio_model_mjcf(path, locked=(), gravity: float = 9.81):
+    """The ``pinocchio.Model`` of the MJCF at ``path`` (``pin.buildModelFromMJCF``), ``locked`` joints removed as
+    :func:`pinocchio_model` does, gravity (0, 0, -gravity) (the file's own ``<option gravity>`` is not read).
+    The joints' armature, damping and friction that Pinocchio reads are set to 0: they are not rigid-body
+    dynamics, and the plant's J, D replace them (crba would add the armature to M)."""
+    pin = _pin()
+    path = _check_inputs(path, gravity, "mjcf")
+    model = _lock(pin.buildModelFromMJCF(str(path)), locked, path)
+    for attr in ("armature", "damping", "friction"):
+        v = getattr(model, attr, None)
+        if v is not None:
+            setattr(model, attr, np.zeros_like(np.asarray(v)))
+    model.gravity.linear = np.array([0.0, 0.0, -float(gravity)])
+    return model
+
+
+def load_mjcf(path, locked=(), gravity: float = 9.81, name: str | None = None) -> ArmModel:
+    """The ``ArmModel`` of the MJCF (MuJoCo XML) at ``path``, read by Pinocchio (``buildModelFromMJCF``): revolute
+    (hinge) joints only, ``locked`` joints removed, gravity (0, 0, -gravity).
+
+    When MuJoCo is installed, its own reading of the file is compared with Pinocchio's (M(q) and C(q, q') q' + G
+    at random states, models/mujoco_model.py::check_same_reading): a file that the two read differently (a body
+    whose inertia comes from its geoms, which Pinocchio's reader may not compute as MuJoCo does) is refused in
+    one line instead of giving the controllers another robot than MuJoCo's."""
+    model = pinocchio_model_mjcf(path, locked, gravity)
+    p = Path(path).resolve()
+    arm = ArmModel.from_pinocchio(model, name or Path(path).stem, ("mjcf", str(p), tuple(locked), file_hash(p)))
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:                             # pragma: no cover - mujoco is a dependency
+        return arm
+    from .mujoco_model import check_same_reading
+    check_same_reading(arm)
+    return arm

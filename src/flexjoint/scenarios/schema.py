@@ -81,13 +81,34 @@ ROBOT_NAMES = ("two-link", "two-link-urdf", "three-link", "panda")
 class RobotTableModel(_Strict):
     """plant.robot = {urdf = "path", locked = [...], base_parameters = true, gravity = 9.81, srdf = "path"}:
     any URDF of revolute joints (models/urdf.py).  Relative paths are resolved against the scenario file's
-    folder (as reference CSV files are).  ``srdf``: rotor parameters, J_i = rotorInertia_i * gear_ratio_i^2."""
+    folder (as reference CSV files are).  ``srdf``: rotor parameters, J_i = rotorInertia_i * gear_ratio_i^2.
 
-    urdf: str
+    Or plant.robot = {mjcf = "path", ...}: an MJCF (MuJoCo XML) file of hinge joints, read by Pinocchio
+    (``buildModelFromMJCF``) for the controllers and our engine, and by MuJoCo itself for ``--plant mujoco``
+    (models/urdf.py::load_mjcf); J and K per joint come from plant.J and plant.stiffness, as for a URDF."""
+
+    urdf: str | None = None
+    mjcf: str | None = None
     locked: list[str] = Field(default_factory=list)
     base_parameters: bool | None = None
     gravity: float | None = None
     srdf: str | None = None
+
+    @model_validator(mode="after")
+    def _one_file(self):
+        if (self.urdf is None) == (self.mjcf is None):
+            raise ValueError("give one robot file: urdf = \"path\" or mjcf = \"path\"")
+        if self.srdf is not None and self.mjcf is not None:
+            raise ValueError("srdf: rotor parameters are read onto a URDF's model; with mjcf, give plant.J")
+        return self
+
+    @model_serializer(mode="wrap")
+    def _one_dump(self, handler):
+        d = handler(self)             # a URDF table's dump stays as it was
+        for k in ("urdf", "mjcf"):
+            if d.get(k) is None:
+                d.pop(k, None)
+        return d
 
 
 def _robot_tag(v):
@@ -577,9 +598,21 @@ class _Robot:
 
 
 @functools.lru_cache(maxsize=32)
-def _load_arm(path: str, mtime: float, locked: tuple, gravity: float):
-    from ..models.urdf import load_urdf
-    return load_urdf(path, locked=locked, gravity=gravity)
+def _load_arm(path: str, mtime: float, locked: tuple, gravity: float, fmt: str = "urdf"):
+    from ..models.urdf import load_mjcf, load_urdf
+    return (load_urdf if fmt == "urdf" else load_mjcf)(path, locked=locked, gravity=gravity)
+
+
+def _unreadable(fmt: str, path: Path, exc: Exception) -> ScenarioError:
+    """One line for a robot file that Pinocchio's parser cannot read: its last message line (the reason)."""
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    reason = lines[-1] if lines else type(exc).__name__
+    for i, ln in enumerate(lines):                  # Pinocchio: "From file: ... at line: ... message:\n<reason>"
+        if ln.startswith("message:"):
+            reason = ln[len("message:"):].strip() or (lines[i + 1] if i + 1 < len(lines) else reason)
+            break
+    what = "URDF" if fmt == "urdf" else "MJCF (Pinocchio's buildModelFromMJCF)"
+    return ScenarioError(f"plant.robot.{fmt}: {path.name} is not a readable {what} ({reason[:120]})")
 
 
 @functools.lru_cache(maxsize=16)
@@ -630,20 +663,24 @@ def _urdf_robot(pm, base_dir) -> _Robot:
         dflt = MOTOR_DEFAULTS[name]
         J0, K0 = dflt.J, dflt.K
     else:
-        path = resolve("urdf", table.urdf)
+        fmt = "urdf" if table.urdf is not None else "mjcf"
+        path = resolve(fmt, table.urdf if fmt == "urdf" else table.mjcf)
         locked = tuple(table.locked)
         try:
-            arm = _load_arm(str(path), path.stat().st_mtime, locked, float(g))
+            arm = _load_arm(str(path), path.stat().st_mtime, locked, float(g), fmt)
         except ImportError as exc:
-            raise ScenarioError(f"plant.robot.urdf: {str(exc).splitlines()[0]}") from None
+            raise ScenarioError(f"plant.robot.{fmt}: {str(exc).splitlines()[0]}") from None
         except ValueError as exc:
             msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            key = "plant.robot.locked" if msg.startswith("locked:") else "plant.robot.urdf"
+            if msg.startswith("plant.robot."):       # already names its key (the MJCF reading check)
+                raise ScenarioError(msg) from None
+            if fmt == "mjcf" and not msg.startswith(("locked:", "joint ", "mjcf:")):
+                raise _unreadable(fmt, path, exc) from None      # Pinocchio's MJCF parser: its C++ message
+            key = "plant.robot.locked" if msg.startswith("locked:") else f"plant.robot.{fmt}"
             raise ScenarioError(f"{key}: {msg.split(': ', 1)[1] if msg.startswith('locked:') else msg}"
                                 ) from None
         except Exception as exc:                    # Pinocchio's parser raises plain exceptions
-            raise ScenarioError(f"plant.robot.urdf: {path.name} is not a readable URDF "
-                                f"({str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__})") from None
+            raise _unreadable(fmt, path, exc) from None
         J0, K0 = (0.1,), (1.0e4,)                   # ASSUMED: the section-6 values (PlantModel docstring)
         if table.srdf is not None:
             srdf = resolve("srdf", table.srdf)

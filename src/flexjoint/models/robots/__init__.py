@@ -110,17 +110,28 @@ def three_link_arm(gravity: float = 9.81) -> ArmModel:
     return load_urdf(THREE_LINK_URDF, gravity=gravity, name="three-link planar (URDF)")
 
 
-def panda_urdf() -> Path:
-    """Path of the Panda's URDF in the installed ``example-robot-data`` (ImportError when it is not installed)."""
+def example_robot_urdf(path: str) -> Path:
+    """Path of a file of the installed ``example-robot-data`` by its path under ``robots/``, e.g.
+    ``"ur_description/urdf/ur5_robot.urdf"`` (ImportError when it is not installed or has no such file)."""
     from importlib import metadata
     try:
         dist = metadata.distribution("example-robot-data")
     except metadata.PackageNotFoundError:
-        raise ImportError("the Panda needs example-robot-data: pip install 'flexjoint[robots]'") from None
+        raise ImportError("this robot needs example-robot-data: pip install 'flexjoint[robots]'") from None
     for f in dist.files or ():
-        if str(f).replace("\\", "/").endswith("robots/panda_description/urdf/panda.urdf"):
+        if str(f).replace("\\", "/").endswith("robots/" + path):
             return Path(dist.locate_file(f))
-    raise ImportError(f"example-robot-data {dist.version} has no panda_description/urdf/panda.urdf")
+    raise ImportError(f"example-robot-data {dist.version} has no {path}")
+
+
+def panda_urdf() -> Path:
+    """Path of the Panda's URDF in the installed ``example-robot-data`` (ImportError when it is not installed)."""
+    try:
+        return example_robot_urdf("panda_description/urdf/panda.urdf")
+    except ImportError as exc:
+        if "pip install" in str(exc):
+            raise ImportError("the Panda needs example-robot-data: pip install 'flexjoint[robots]'") from None
+        raise
 
 
 def panda(gravity: float = 9.81, locked=PANDA_FINGERS) -> ArmModel:
