@@ -13,6 +13,8 @@ Measures in one process (warm-up, then the median of --repeat runs):
   (g)-(j) n-DOF robots from URDF (the 7-DOF Panda; needs flexjoint[robots], skipped with --no-ndof):
       one closed-loop right-hand side against Pinocchio's calls for the same work, the 3-s loop against
       Pinocchio + solve_ivp at equal accuracy, batch runs per second, cold starts (benchmarks/ndof.py);
+  (m1)-(m4) the closed loop on MuJoCo against mj_step alone, per robot (benchmarks/mujoco_loop.py; its own
+      section of the page, skipped with --no-mujoco);
 plus the cost of one right-hand side against its arithmetic floor.
 Accuracy: max |q - q_ref| against DOP853 (rtol = atol = 1e-12, piecewise).
 Writes the table to docs/performance.md with the machine and the command.
@@ -263,6 +265,7 @@ def main(argv=None):
     ap.add_argument("--batch", type=int, default=1000)
     ap.add_argument("--out", default=str(HERE.parent / "docs" / "performance.md"))
     ap.add_argument("--no-ndof", action="store_true", help="skip the n-DOF (Panda) section (g)-(j)")
+    ap.add_argument("--no-mujoco", action="store_true", help="skip the MuJoCo section (benchmarks/mujoco_loop.py)")
     args = ap.parse_args(argv)
     slow_repeat = 1 if args.quick else args.repeat
     sc = PaperScenario()
@@ -334,6 +337,12 @@ def main(argv=None):
         else:
             import ndof
             ndof_lines, _ = ndof.ndof_report(quick=args.quick, repeat=min(args.repeat, 3), say=say)
+
+    mujoco_lines = []
+    if not args.no_mujoco:
+        import mujoco_loop
+        say("(m) the closed loop on MuJoCo ...")
+        mujoco_lines = mujoco_loop.mujoco_report(quick=args.quick, repeat=min(args.repeat, 3), say=say) + [""]
 
     base = wb
     lines = []
@@ -412,6 +421,7 @@ def main(argv=None):
                  f"{'yes' if ctl_med <= 10 else 'no'} |")
     lines.append("")
     lines.extend(ndof_lines)
+    lines.extend(mujoco_lines)
     lines.append((HERE / "performance_notes.md").read_text() if (HERE / "performance_notes.md").exists() else "")
     Path(args.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -165,3 +165,45 @@ def test_a_plain_callable_reference_runs_as_the_bound_one(plant, ref):
     r1 = simulate_mujoco(plant, RAC(), ref, None, T=0.01, control_rate=1e3)
     r2 = simulate_mujoco(plant, RAC(), lambda t: ref(t), None, T=0.01, control_rate=1e3)
     assert np.array_equal(r1.x, r2.x) and np.array_equal(r1.q_d, r2.q_d)
+
+
+@pytest.mark.parametrize("callable_ref", [False, True], ids=["bound", "callable"])
+def test_the_run_in_chunks_is_the_run_in_one(plant, ref, dist, monkeypatch, callable_ref):
+    """The compiled loop sees the run a chunk of samples at a time (simulation/mujoco_plant.py, CHUNK): chunks of
+    7 samples, records every 3 MuJoCo steps (so that records straddle the chunks), a plain callable reference
+    (evaluated in Python per chunk): bit for bit the run in one chunk."""
+    import flexjoint.simulation.mujoco_plant as mp
+    reference = (lambda t: ref(t)) if callable_ref else ref
+    for every, rows, t_end in ((3, 167, 0.0498), (5, 101, 0.05)):      # 500 steps: the record at T when 5 | 500
+        monkeypatch.setattr(mp, "CHUNK", 20_000)
+        one = simulate_mujoco(plant, RAC(), reference, dist, T=0.05, control_rate=1e3, record_every=every)
+        monkeypatch.setattr(mp, "CHUNK", 7)
+        many = simulate_mujoco(plant, RAC(), reference, dist, T=0.05, control_rate=1e3, record_every=every)
+        for a, b in ((one.t, many.t), (one.x, many.x), (one.u, many.u), (one.q_d, many.q_d),
+                     (one.tau_d, many.tau_d), (one.signals["s"], many.signals["s"])):
+            np.testing.assert_array_equal(a, b)
+        assert one.t.size == rows and one.t[-1] == pytest.approx(t_end, abs=1e-12)
+
+
+def test_long_runs_show_progress(plant, ref, capsys):
+    simulate_mujoco(plant, RAC(), ref, None, T=0.01, control_rate=1e3, progress=True)
+    assert "MuJoCo" in capsys.readouterr().err
+    simulate_mujoco(plant, RAC(), ref, None, T=0.01, control_rate=1e3)       # short: no bar by default
+    assert capsys.readouterr().err == ""
+
+
+def test_the_size_guard_counts_the_run_before_anything_is_built(plant, ref, monkeypatch):
+    """3000 s at 10 kHz records 3e7 rows of 47 floats (11 GB): refused in one line, before MuJoCo's model is
+    built; with every 1000th step recorded it passes the guard."""
+    import flexjoint.models.mujoco_model as mm
+    from flexjoint.simulation.limits import SizeError, check_run
+    from flexjoint.simulation.mujoco_plant import mujoco_record_floats
+
+    def no_model(*a, **k):
+        raise AssertionError("the model was built before the guard")
+    monkeypatch.setattr(mm, "MujocoArm", no_model)
+    with pytest.raises(SizeError) as exc:
+        simulate(plant, RAC(), ref, None, T=3000.0, physics="mujoco", control_rate=1e4)
+    assert str(exc.value).startswith("simulation.T: T = 3000 s at dt = 0.0001 s") and "\n" not in str(exc.value)
+    assert mujoco_record_floats(2, 2 * 2 + 5 + 3, 10) == 1 + 8 + 12 + 6 + 20
+    check_run(3000.0, 1e-4, floats_per_record=mujoco_record_floats(2, 12, 10), record_every=1000)

@@ -159,9 +159,10 @@ def _scenario(name, law, record_every=1):
 @pytest.mark.parametrize("name,law", [(a, b) for a in SCENARIO for b in LAWS])
 def test_closed_loop_on_mujoco_is_our_closed_loop(name, law):
     """Our law at 10 kHz and 1 kHz, torque held, on MuJoCo and on our plant with the same sampled law (the
-    Sampled engine): the same q to 1e-9 rad, the same RMS(e) (eq. (71)) to 1e-6; at 10 kHz RMS(e) within 1 %
-    of our continuous loop's (the rest is the zero-order hold, measured in docs/fidelity.md); the first
-    record is the initial state exactly."""
+    Sampled engine): the same q to 1e-9 rad and the same RMS(e) (eq. (71)) to 1e-9 relative (measured: 6e-15 rad,
+    2e-12); at 10 kHz RMS(e) within 1 % of our continuous loop's (measured 0.4-0.85 %: the zero-order hold's
+    half sample of delay, the same on our plant; at 1 kHz it is 5.5-8.4 %, docs/fidelity.md); the first record
+    is the initial state (plant and controller) exactly."""
     sc = _scenario(name, law)
     kw = sc.simulate_kwargs()
     r0 = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **kw)
@@ -177,7 +178,7 @@ def test_closed_loop_on_mujoco_is_our_closed_loop(name, law):
         dq = np.abs(rm.q - rs.q).max()
         e_s = np.array([sc.reference(t)[0] for t in rs.t]) - rs.q           # q_d(t), not the sample's held q_d
         b, c = rms(rm.t, rm.e), rms(rs.t, e_s)
-        assert dq < 1e-9 and abs(b / c - 1) < 1e-6, (rate, dq, b, c)
+        assert dq < 1e-9 and abs(b / c - 1) < 1e-9, (rate, dq, b, c)
         if rate == 1e4:
             assert abs(b / a - 1) < 0.01, (a, b)
         assert np.abs(rm.q - rm.q[0]).max() > 1e-2                         # it moved

@@ -1,9 +1,9 @@
 """The closed loop on MuJoCo (simulation/mujoco_plant.py): its cost per sample against MuJoCo's own mj_step,
 and the cross-check figures of docs/fidelity.md, in one process.
 
-    python benchmarks/mujoco.py [--repeat 5] [--T 1.0]          # the speed table (Markdown) on stdout
-    python benchmarks/mujoco.py --report [--out docs/performance.md]
-    python benchmarks/mujoco.py --fidelity                      # the figures of docs/fidelity.md, section 6
+    python benchmarks/mujoco_loop.py [--repeat 5] [--T 1.0]          # the speed table (Markdown) on stdout
+    python benchmarks/mujoco_loop.py --report [--out docs/performance.md]
+    python benchmarks/mujoco_loop.py --fidelity                      # the figures of docs/fidelity.md, section 6
 
 Speed, per robot (the two-link arm of the paper scenario, the 3-link arm and the Panda of their packaged
 scenarios, RA-OFTC), the controller at 10 kHz, MuJoCo's RK4 at 1e-4 s (one step per sample):
@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-BEGIN = "<!-- mujoco benchmark: begin (benchmarks/mujoco.py --report writes this section) -->"
+BEGIN = "<!-- mujoco benchmark: begin (benchmarks/mujoco_loop.py --report writes this section) -->"
 END = "<!-- mujoco benchmark: end -->"
 ROBOTS = {"two-link": "paper", "three-link": "three-link-tracking", "panda": "panda-flexible"}
 
@@ -118,7 +118,7 @@ def speed_lines(rows, T, repeat) -> list[str]:
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     import mujoco
     lines = [BEGIN, "## The closed loop on MuJoCo\n",
-             f"Made by `python benchmarks/mujoco.py --report` on {time.strftime('%Y-%m-%d')} (MuJoCo "
+             f"Made by `python benchmarks/mujoco_loop.py --report` on {time.strftime('%Y-%m-%d')} (MuJoCo "
              f"{mujoco.__version__}). Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
              f"load average {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} (1 / 5 / 15 min) when the table was made. "
              f"Controller at 10 kHz, MuJoCo's RK4 at 1e-4 s (one step per sample), {T:g} s runs, median of "
