@@ -207,3 +207,24 @@ def test_the_size_guard_counts_the_run_before_anything_is_built(plant, ref, monk
     assert str(exc.value).startswith("simulation.T: T = 3000 s at dt = 0.0001 s") and "\n" not in str(exc.value)
     assert mujoco_record_floats(2, 2 * 2 + 5 + 3, 10) == 1 + 8 + 12 + 6 + 20
     check_run(3000.0, 1e-4, floats_per_record=mujoco_record_floats(2, 12, 10), record_every=1000)
+
+
+def test_disable_jit_runs_the_same_loop(plant, ref, dist, tmp_path):
+    """NUMBA_DISABLE_JIT=1: the loop runs as Python, MuJoCo's mj_step called through ctypes; bit for bit the
+    compiled run."""
+    import os
+    import subprocess
+    import sys
+    code = ("import sys, numpy as np, numba\n"
+            "from flexjoint import RAC, FlexibleJointPlant, two_link, section6_reference, section6_disturbance\n"
+            "from flexjoint.simulation.mujoco_plant import simulate_mujoco\n"
+            "assert numba.config.DISABLE_JIT\n"
+            "r = simulate_mujoco(FlexibleJointPlant(two_link(), K=1e4), RAC(), section6_reference(), "
+            "section6_disturbance(), T=0.01, control_rate=1e3, record_every=5)\n"
+            "np.save(sys.argv[1], np.concatenate([r.x.ravel(), r.u.ravel(), r.q_d.ravel()]))\n")
+    out = tmp_path / "nojit.npy"
+    proc = subprocess.run([sys.executable, "-c", code, str(out)], env=dict(os.environ, NUMBA_DISABLE_JIT="1"),
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    r = simulate_mujoco(plant, RAC(), ref, dist, T=0.01, control_rate=1e3, record_every=5)
+    np.testing.assert_array_equal(np.load(out), np.concatenate([r.x.ravel(), r.u.ravel(), r.q_d.ravel()]))

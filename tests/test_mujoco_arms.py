@@ -284,6 +284,7 @@ BAD_MJCF = {
     "not-xml": ("<mujoco><worldbody><body", "plant.robot.mjcf: bad.xml is not a readable MJCF"),
     "ball": (three_link_mjcf(joint='type="ball"').replace('type="hinge" axis="0 -1 0" range="-180 180" ', ""),
              "plant.robot.mjcf: joint 'joint1' is a"),
+    "ref": (three_link_mjcf(joint='ref="10"'), "plant.robot.mjcf: joint 'joint1' has ref = 10"),
     "mesh-inertia": (three_link_mjcf(extra_body='<body name="tool" pos="0.6 0 0"><joint name="joint4" axis="0 1 0"/>'
                                                 '<geom type="mesh" mesh="cube" density="1000"/></body>')
                      .replace("<worldbody>", '<asset><mesh name="cube" file="cube.obj"/></asset><worldbody>'),
@@ -293,8 +294,9 @@ BAD_MJCF = {
 
 @pytest.mark.parametrize("case", sorted(BAD_MJCF))
 def test_bad_mjcf_is_one_line_exit_2_nothing_written(case, tmp_path, capsys):
-    """An MJCF Pinocchio cannot read, with a joint our model has not, or that MuJoCo reads otherwise (a mesh's
-    inertia): one line naming plant.robot.mjcf, exit 2, nothing written."""
+    """An MJCF Pinocchio cannot read, with a joint that is not a hinge or whose q = 0 is not the file's pose,
+    or that MuJoCo reads otherwise (a mesh's inertia): one line naming plant.robot.mjcf, exit 2, nothing
+    written."""
     from flexjoint.cli.main import main
     text, needle = BAD_MJCF[case]
     (tmp_path / "bad.xml").write_text(text)

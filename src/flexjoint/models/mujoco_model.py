@@ -250,8 +250,11 @@ def links_spec(arm):
             for e in list(getattr(spec, what, ())):
                 spec.delete(e)
         for j in list(spec.joints):
+            if float(getattr(j, "ref", 0.0)) != 0.0:
+                raise ValueError(f"plant.robot.mjcf: joint {j.name!r} has ref = {j.ref:g}; q = 0 must be the pose "
+                                 "of the file, as Pinocchio reads it (set ref to 0 and turn the body instead)")
             if j.name in locked:
-                spec.delete(j)                         # welded at its reference pose
+                spec.delete(j)                         # welded at the file's pose (q = 0, as Pinocchio locks it)
     names = set(arm.joint_names)
     for j in spec.joints:
         if j.name not in names:
@@ -260,9 +263,6 @@ def links_spec(arm):
         if j.type != mujoco.mjtJoint.mjJNT_HINGE:
             raise ValueError(f"plant.robot.{fmt}: joint {j.name!r} is not a hinge in MuJoCo's reading; only revolute "
                              "joints are supported")
-        if fmt == "mjcf" and float(getattr(j, "ref", 0.0)) != 0.0:
-            raise ValueError(f"plant.robot.mjcf: joint {j.name!r} has ref = {j.ref:g}; q = 0 must be the pose of "
-                             "the file (set ref to 0 and turn the body instead)")
         for attr in _JOINT_ZERO:
             _zero(j, attr)
         j.limited = mujoco.mjtLimited.mjLIMITED_FALSE
