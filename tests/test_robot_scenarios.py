@@ -169,7 +169,7 @@ def test_bad_inputs_one_line_each(tmp_path):
         (scen(P=[1.0, 2.0]), "plant.P: not for a URDF robot; the URDF gives the inertial parameters"),
         (scen({"urdf": str(THREE_LINK_URDF), "locked": ["elbow"]}), "plant.robot.locked: no joint named 'elbow'"),
         (scen({"urdf": str(THREE_LINK_URDF), "colour": "red"}), "plant.robot.colour: unknown key; allowed here: "
-                                                               "base_parameters, gravity, locked, srdf, urdf"),
+                                                               "base_parameters, gravity, locked, mjcf, srdf, urdf"),
         (scen(changes=[{"t": 1.0, "P": [1.0]}]), "plant.changes[0].P: not for a URDF robot"),
         (scen(changes=[{"t": 1.0, "payload": 1.0, "link_lengths": [1.0, 1.0]}]),
          "plant.changes[0].link_lengths: only for the closed-form 'two-link' arm"),

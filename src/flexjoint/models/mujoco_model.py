@@ -10,8 +10,9 @@ so agreement is a real cross-check.  Two ways to the links:
 - **any robot read from a file** (URDF or MJCF: the packaged three-link arm and Panda,
   ``load_urdf``, ``load_mjcf``): MuJoCo reads the same file itself, through its own
   URDF or MJCF importer (:func:`links_spec`), and :func:`flexible_spec` adds the motors
-  and the springs.  Where the importer needs help (docs/fidelity.md, 'Cross-check
-  against MuJoCo'): a URDF's ``<visual>`` and ``<collision>`` are dropped (no meshes
+  and the springs.  Where the importer needs help
+  (docs/fidelity.md, 'Cross-check against MuJoCo'):
+  a URDF's ``<visual>`` and ``<collision>`` are dropped (no meshes
   to find; contacts are off), every body's inertia is its ``<inertial>``
   (``inertiafromgeom`` off, as Pinocchio reads it), fixed joints and locked joints are
   welded (``fusestatic``: the fixed bodies merged into their parents, as Pinocchio
