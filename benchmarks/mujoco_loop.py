@@ -51,6 +51,26 @@ def _scenario(name, law=None, T=None, record_every=None, J=None, K=None):
     return build(d)
 
 
+#: the UR5 of example-robot-data in the Panda scenario's setting (docs/fidelity.md's closed-loop table): at rest
+#: at UR5_Q0 on the reference q_d = q0 - 0.2 + 0.2 cos(pi t), ASSUMED motor data
+UR5_Q0 = [0.3, -1.2, 1.3, -1.6, -1.4, 0.2]
+UR5_J = [0.3, 0.3, 0.25, 0.1, 0.1, 0.08]
+UR5_K = [1.2e4, 1.1e4, 1e4, 6e3, 5e3, 4e3]
+
+
+def _ur5_scenario(law, T):
+    from flexjoint.models.robots import example_robot_urdf
+    from flexjoint.scenarios.schema import build, packaged_data, set_path
+    d = packaged_data("panda-flexible")
+    d = set_path(d, "plant.robot", {"urdf": str(example_robot_urdf("ur_description/urdf/ur5_robot.urdf"))})
+    for key, v in (("initial.q", UR5_Q0), ("reference.offset", [v - 0.2 for v in UR5_Q0]), ("plant.J", UR5_J),
+                   ("plant.stiffness", UR5_K), ("simulation.T", T), ("simulation.record_every", 1)):
+        d = set_path(d, key, v)
+    if law != "ra-oftc":
+        d = set_path(d, "controller", {"kind": law})
+    return build(d)
+
+
 def _median(fn, repeat):
     fn()                                                   # warm-up: compile, caches
     ts = []
@@ -215,12 +235,13 @@ def fidelity(say=print, states: int = 1000, T: float = 1.0) -> list[str]:
         say(out[-1])
     out += ["", "| robot | law | RMS(e), ours (continuous) | MuJoCo 10 kHz | MuJoCo 1 kHz | MuJoCo - ours "
             "sampled (Sampled engine), 10 / 1 kHz: max abs q (rad), RMS(e) |", "|---|---|---|---|---|---|"]
-    for name in ("three-link", "panda"):
+    for name in ("three-link", "panda", "ur5"):
         for law in ("ra-oftc", "spong-composite"):
             n = 3 if name == "three-link" else 7
             i = np.arange(n)
             J = [float(v) for v in (0.04 + 0.03 * i) * (3.0 if name == "panda" else 2.0)]
-            sc = _scenario(name, law, T=T, record_every=1, J=J, K=[float(v) for v in 1.1e4 - 6e2 * i])
+            sc = (_ur5_scenario(law, T) if name == "ur5" else
+                  _scenario(name, law, T=T, record_every=1, J=J, K=[float(v) for v in 1.1e4 - 6e2 * i]))
             kw = sc.simulate_kwargs()
             r0 = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **kw)
             a = rms(r0.t, r0.e)
