@@ -11,8 +11,8 @@ scenarios, RA-OFTC), the controller at 10 kHz, MuJoCo's RK4 at 1e-4 s (one step 
   (m1) ``mujoco.mj_step(m, d, N)``: MuJoCo alone on the same model, N steps in one call (its floor);
   (m2) ``simulate(..., physics="mujoco", control_rate=1e4)``: the whole run (model built, law, recording at
        record_every = 10, as the Panda scenario records), wall time per sample;
-  (m3) the loop a user writes in Python: ``Controller.step`` + ``mj_step`` per sample (the loop of this
-       project before it was compiled), per sample;
+  (m3) the lean loop a user writes in Python: ``Controller.step`` + ``mj_step`` per sample, q and u kept
+       (leaner than this project's former Python loop, which also recorded the signals and q_d), per sample;
   (m4) ``Controller.step`` alone from Python, per call.
 
 Wall times are the median of --repeat runs after a warm-up; ratios are taken in the same process.  The
@@ -144,9 +144,9 @@ def speed_lines(rows, T, repeat) -> list[str]:
              f"Controller at 10 kHz, MuJoCo's RK4 at 1e-4 s (one step per sample), {T:g} s runs, median of "
              f"{repeat} after a warm-up. Per sample: (m1) `mujoco.mj_step(m, d, N)` alone on the same model, N steps "
              "in one call; (m2) the whole `simulate(..., physics=\"mujoco\")` run (model built, law, recording "
-             "every 10 steps); (m3) the loop a user writes in Python, `Controller.step` + `mj_step` per sample "
-             "(this project's loop before it was compiled); (m4) `Controller.step` alone from Python. Real time "
-             "is 100 us per sample.\n",
+             "every 10 steps); (m3) the lean loop a user writes in Python, `Controller.step` + `mj_step` per sample, "
+             "q and u kept (leaner than this project's former Python loop, which also recorded the signals and "
+             "q_d); (m4) `Controller.step` alone from Python. Real time is 100 us per sample.\n",
              "| robot | law | (m1) mj_step alone (us) | (m2) our loop (us) | (m2) / (m1) | (m2): x real time | "
              "(m3) Python loop (us) | (m3) / (m2) | (m4) Controller.step (us) |",
              "|---|---|---|---|---|---|---|---|---|"]
