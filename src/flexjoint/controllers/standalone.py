@@ -29,6 +29,8 @@ the first step after ``reset(t0)`` may come at t0 or later.
 from __future__ import annotations
 
 import math
+from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 
@@ -112,6 +114,26 @@ def guarded_step(bak, method, lp, rp, ref_given, xc, dxc, sig, w, scratch, rates
     return ST_NONFINITE
 
 
+class StepArrays(NamedTuple):
+    """What controllers/discrete.py::controller_step reads and writes besides the time and the measurement
+    (:meth:`Controller.step_arrays`): its leading arguments in order, then where u lies in ``w`` and the last
+    arguments, ``dims`` = (law id, kind, n, n_par, n_mc)."""
+
+    method: int
+    lp: np.ndarray
+    rp: np.ndarray
+    ref_given: int
+    xc: np.ndarray
+    dxc: np.ndarray
+    sig: np.ndarray
+    w: np.ndarray
+    scratch: np.ndarray
+    rates: np.ndarray
+    meta: np.ndarray
+    u: int
+    dims: tuple
+
+
 class Controller:
     """One control law with its own state, advanced one sample at a time.
 
@@ -170,8 +192,13 @@ class Controller:
         u = self._w[self._wl.u:self._wl.u + n]
         u.flags.writeable = False
         self._u_view = u
+
+    @cached_property
+    def _entry(self):
+        """The compiled controller_step for this law and robot, compiled (or loaded from the cache) on the first
+        step or reset: a compiled loop that calls controller_step itself (:meth:`step_arrays`) never needs it."""
         nan = self._nan
-        self._entry = literal_entry(guarded_step, (
+        return literal_entry(guarded_step, (
             self._bak, self._method, self.kernel, self._rp, 0, self._xc, self._dxc, self._sig, self._w,
             self._scratch, self._rates, self._meta, 0.0, 1.0, 0, nan, nan, nan, nan, nan, nan, nan, *self._dims),
             tuple(range(22, 27)))
@@ -193,6 +220,15 @@ class Controller:
                              f"A = {a:g} 1/s); sample faster (docs/realism.md gives the closed loop's largest "
                              "stable period, e.g. 1.51 ms for RA-OFTC on the section-6 arm)")
         self._dt_ok = dt
+
+    def step_arrays(self) -> StepArrays:
+        """The arrays of this controller's compiled step, for a compiled loop that calls
+        controllers/discrete.py::controller_step itself (simulation/mujoco_plant.py): they ARE this controller's
+        state and work space, so what the loop does, the controller shows (state, u, signals, t).  Call
+        :meth:`reset` (``evaluate=False`` is enough) first."""
+        return StepArrays(self._method, self.kernel, self._rp, 0 if self._ref_fn is None and self.reference is not
+                          None else 1, self._xc, self._dxc, self._sig, self._w, self._scratch, self._rates,
+                          self._meta, self._wl.u, self._dims)
 
     # ---- named views of the state
     @property
@@ -437,9 +473,11 @@ class Controller:
             w[wl.ref:wl.ref + 3 * n] = np.concatenate(self.reference(args[12]))
         return args
 
-    def reset(self, t, q, theta, qdot=None, thetadot=None, q_d=None, q_d_dot=None, q_d_ddot=None) -> np.ndarray:
+    def reset(self, t, q, theta, qdot=None, thetadot=None, q_d=None, q_d_dot=None, q_d_ddot=None, *,
+              evaluate: bool = True) -> np.ndarray | None:
         """Reset from the first measurement (the filter starts of docs/fidelity.md); returns the torque at t
-        (a copy).  The next step may be at this same t."""
+        (a copy).  The next step may be at this same t.  ``evaluate=False``: the state only, no torque (None),
+        for a compiled loop whose first step evaluates the law (:meth:`step_arrays`)."""
         w = self._w.copy()                            # a refused reset leaves the work space as it was
         args = self._load_checked(w, t, q, theta, qdot, thetadot, q_d, q_d_dot, q_d_ddot, copy=False)
         xc = np.zeros_like(self._xc)
@@ -448,6 +486,12 @@ class Controller:
             raise ValueError("q: the first measurement gives a non-finite controller state")
         keep = self._xc.copy(), self._meta.copy(), self._sig.copy(), self._w.copy()
         self._xc[:] = xc
+        if not evaluate:
+            self._meta[0] = args[12]                  # t (guarded_step's arguments: the undo buffer first)
+            self._meta[1] = 1.0
+            self._meta[3] = 1.0
+            self._t_next = None
+            return None
         status = self._entry(*args)                   # u and the signals at t, no advance
         if status:
             self._xc[:], self._meta[:], self._sig[:], self._w[:] = keep

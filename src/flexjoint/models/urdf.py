@@ -23,10 +23,18 @@ Only revolute joints are accepted for now: a continuous (unbounded), prismatic,
 planar, floating or other joint is refused with a one-line ValueError that
 names it; joints named in ``locked`` are first removed by
 ``pin.buildReducedModel`` at q = 0 (their bodies merged into their parents).
+
+An MJCF file (MuJoCo's format) is read the same way, by ``pin.buildModelFromMJCF``
+(:func:`load_mjcf`); its joints' armature, damping, friction, springs and limits are
+not part of the rigid model (the flexible-joint plant's J, K, D replace them).
+The ``ArmModel`` keeps where it was read from (``source``: the format, the file's
+absolute path, the locked joints and a hash of the file), so that MuJoCo can build
+the same robot from the same file (models/mujoco_model.py).
 """
 from __future__ import annotations
 
 import contextlib
+import hashlib
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -86,6 +94,9 @@ class ArmModel:
     upper: tuple[float, ...] = ()
     velocity_limit: tuple[float, ...] = ()
     effort_limit: tuple[float, ...] = ()
+    #: where the arm was read from: (format "urdf" or "mjcf", absolute path, locked joints, sha1 of the file);
+    #: () for an arm built otherwise, or whose parameters were changed (with_pi)
+    source: tuple = ()
 
     def __post_init__(self):
         n = self.n
@@ -132,7 +143,7 @@ class ArmModel:
             raise ValueError(f"ArmModel.pi: needs {self.n_par} entries, got {len(pi)}")
         return ArmModel(self.name, self.n, self.joint_names, self.parents, self.rotations, self.translations,
                         self.axes, pi, self.gravity, self.lower, self.upper, self.velocity_limit,
-                        self.effort_limit)
+                        self.effort_limit, self.source if pi == self.pi else ())
 
     @cached_property
     def base_parameters(self):
@@ -157,11 +168,11 @@ class ArmModel:
             raise ValueError(f"plant.J: needs 1 or {n} positive entries (motor inertias, kg m^2), got {Jv.tolist()}")
         mc = self.mc()
         if not base:
-            return RigidModel(NDOF, n, tuple(self.pi), tuple(mc), tuple(Jv), name or self.name)
+            return RigidModel(NDOF, n, tuple(self.pi), tuple(mc), tuple(Jv), name or self.name, self)
         bp = self.base_parameters
         mcb = np.concatenate([mc, [bp.rank], np.asarray(bp.columns, float)])
         return RigidModel(NDOF_BASE, n, tuple(float(v) for v in bp.reduce(self.pi)), tuple(mcb), tuple(Jv),
-                          name or f"{self.name} (base parameters)")
+                          name or f"{self.name} (base parameters)", self)
 
     # ---- Python-side evaluation (tests, docs, users) ---------------------------------------------
     # The kernels do the work, called with n as an ordinary int: one compilation serves every robot.
@@ -244,9 +255,11 @@ class ArmModel:
 
     # ---- construction -------------------------------------------------------------------------
     @classmethod
-    def from_pinocchio(cls, model, name: str | None = None, urdf_types: dict | None = None) -> "ArmModel":
+    def from_pinocchio(cls, model, name: str | None = None, urdf_types: dict | None = None,
+                       source: tuple = ()) -> "ArmModel":
         """Pack a ``pinocchio.Model`` whose joints are all revolute (else a one-line ValueError naming the joint
-        and its type: the URDF's own, from ``urdf_types`` {joint name: URDF type}, when the model came from one)."""
+        and its type: the URDF's own, from ``urdf_types`` {joint name: URDF type}, when the model came from one);
+        ``source``: where it was read from (the ``source`` field)."""
         names = [str(s) for s in model.names]
         n = model.njoints - 1
         if n < 1:
@@ -282,7 +295,7 @@ class ArmModel:
 
         arm = cls(name or str(model.name), n, tuple(names[1:]), tuple(parents), tuple(rots), tuple(trans),
                   tuple(axes), tuple(pi), g, lim(model.lowerPositionLimit), lim(model.upperPositionLimit),
-                  lim(model.velocityLimit), lim(model.effortLimit))
+                  lim(model.velocityLimit), lim(model.effortLimit), tuple(source))
         _compile_beside()
         return arm
 
@@ -312,6 +325,20 @@ def _v(x, n) -> np.ndarray:
     if x.shape != (n,):
         raise ValueError(f"needs a vector of {n} entries, got shape {x.shape}")
     return x
+
+
+def file_hash(path) -> str:
+    """sha1 of the file at ``path`` (ArmModel.source: MuJoCo checks that it reads the file Pinocchio read)."""
+    return hashlib.sha1(Path(path).read_bytes()).hexdigest()
+
+
+def _check_inputs(path, gravity, what):
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{what}: no such file {str(path)!r}")
+    if not (np.isfinite(gravity) and gravity >= 0):
+        raise ValueError(f"gravity: must be a finite magnitude >= 0 in m/s^2, got {gravity}")
+    return path
 
 
 # ---- the URDF checked before Pinocchio reads it ------------------------------------------------------------
@@ -458,11 +485,7 @@ def pinocchio_model(path, locked=(), gravity: float = 9.81, types: dict | None =
     ``locked`` removed (``pin.buildReducedModel`` at the neutral configuration), gravity (0, 0, -gravity).
     ``types``: filled with the URDF's joint types by name."""
     pin = _pin()
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"urdf: no such file {str(path)!r}")
-    if not (np.isfinite(gravity) and gravity >= 0):
-        raise ValueError(f"gravity: must be a finite magnitude >= 0 in m/s^2, got {gravity}")
+    path = _check_inputs(path, gravity, "urdf")
     found = check_urdf(path)
     if types is not None:
         types.update(found)
@@ -472,15 +495,23 @@ def pinocchio_model(path, locked=(), gravity: float = 9.81, types: dict | None =
     except Exception as exc:                    # Pinocchio raises plain exceptions (RuntimeError, ValueError)
         why = str(exc).strip().splitlines()[0][:120] if str(exc).strip() else type(exc).__name__
         raise ValueError(f"urdf: {path.name} is not a URDF that Pinocchio reads ({why})") from None
+    model = _lock(model, locked, path)
+    model.gravity.linear = np.array([0.0, 0.0, -float(gravity)])
+    return model
+
+
+def _lock(model, locked, path):
+    """``model`` with the joints named in ``locked`` removed (``pin.buildReducedModel`` at the neutral
+    configuration); a one-line ValueError for a name that is not a joint of the file."""
     locked = tuple(locked)
     if locked:
         missing = [j for j in locked if not model.existJointName(j)]
         if missing:
-            raise ValueError(f"locked: no joint named {missing[0]!r} in {path.name}")
+            raise ValueError(f"locked: no joint named {missing[0]!r} in {Path(path).name}")
         ids = [model.getJointId(j) for j in locked]
+        pin = _pin()
         with _quiet_stderr():
             model = pin.buildReducedModel(model, ids, pin.neutral(model))
-    model.gravity.linear = np.array([0.0, 0.0, -float(gravity)])
     return model
 
 
@@ -516,4 +547,44 @@ def load_urdf(path, locked=(), gravity: float = 9.81, name: str | None = None) -
                          f"{' or locked' if locked else ''}); an arm needs a revolute joint")
     if all(model.joints[j].shortname() in _REVOLUTE for j in range(1, model.njoints)):
         _check_moving_inertia(model, Path(path).name)       # (a joint of another type is named just below)
-    return ArmModel.from_pinocchio(model, name or Path(path).stem, urdf_types=types)
+    p = Path(path).resolve()
+    return ArmModel.from_pinocchio(model, name or Path(path).stem, urdf_types=types,
+                                   source=("urdf", str(p), tuple(locked), file_hash(p)))
+
+
+def pinocchio_model_mjcf(path, locked=(), gravity: float = 9.81):
+    """The ``pinocchio.Model`` of the MJCF at ``path`` (``pin.buildModelFromMJCF``), ``locked`` joints removed as
+    :func:`pinocchio_model` does, gravity (0, 0, -gravity) (the file's own ``<option gravity>`` is not read).
+    The joints' armature, damping and friction that Pinocchio reads are set to 0: they are not rigid-body
+    dynamics, and the plant's J, D replace them (crba would add the armature to M)."""
+    pin = _pin()
+    path = _check_inputs(path, gravity, "mjcf")
+    with _quiet_stderr():
+        model = pin.buildModelFromMJCF(str(path))
+    model = _lock(model, locked, path)
+    for attr in ("armature", "damping", "friction"):
+        v = getattr(model, attr, None)
+        if v is not None:
+            setattr(model, attr, np.zeros_like(np.asarray(v)))
+    model.gravity.linear = np.array([0.0, 0.0, -float(gravity)])
+    return model
+
+
+def load_mjcf(path, locked=(), gravity: float = 9.81, name: str | None = None) -> ArmModel:
+    """The ``ArmModel`` of the MJCF (MuJoCo XML) at ``path``, read by Pinocchio (``buildModelFromMJCF``): revolute
+    (hinge) joints only, ``locked`` joints removed, gravity (0, 0, -gravity).
+
+    When MuJoCo is installed, its own reading of the file is compared with Pinocchio's (M(q) and C(q, q') q' + G
+    at random states, models/mujoco_model.py::check_same_reading): a file that the two read differently (a body
+    whose inertia comes from its geoms, which Pinocchio's reader may not compute as MuJoCo does) is refused in
+    one line instead of giving the controllers another robot than MuJoCo's."""
+    model = pinocchio_model_mjcf(path, locked, gravity)
+    p = Path(path).resolve()
+    arm = ArmModel.from_pinocchio(model, name or Path(path).stem, source=("mjcf", str(p), tuple(locked), file_hash(p)))
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:                             # pragma: no cover - mujoco is a dependency
+        return arm
+    from .mujoco_model import check_same_reading
+    check_same_reading(arm)
+    return arm
