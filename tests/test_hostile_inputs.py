@@ -554,7 +554,7 @@ def test_diverged_marks_of_two_controllers_at_one_value_both_show(tmp_path):
 
 # ---- the MuJoCo plant: one size guard for its real cost, its disturbance in blocks, a progress bar ------------
 @pytest.mark.parametrize("kw, needle", [
-    (dict(T=3000.0, control_rate=1e4), r"3e\+07 controller samples .* a compiled loop of about \d+ min"),
+    (dict(T=3000.0, control_rate=1e4), r"3e\+07 controller samples .* a compiled loop of about [\d.]+ min"),
     (dict(T=30.0, control_rate=1e6), r"3e\+07 controller samples .* a compiled loop of about"),
 ])
 def test_mujoco_runs_too_long_for_python_are_refused_before_the_loop(kw, needle, monkeypatch):

@@ -188,7 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
     pk.add_argument("--controllers", default=None,
                     help="comma list, or 'all' (default: each scenario's own controller)")
     pk.add_argument("--engines", default="simulate,metrics",
-                    help="comma list of simulate, batch, sampled, step, metrics, or 'all' (default simulate,metrics)")
+                    help="comma list of simulate, batch, sampled, step, metrics, mujoco, or 'all' (default simulate,metrics)")
     pk.add_argument("--literal-n", action="store_true",
                     help="n-DOF robots: compile the robot's own engines with n literal (faster runs, one "
                          "compilation per robot; default: the engines every n-DOF robot shares)")

@@ -69,7 +69,7 @@ def _filter_factor(method, a):
     return 1.0                                 # forward Euler
 
 
-@njit(nrt=False)
+@njit(nrt=False, ir_inline=True)   # typed in its callers (the sampled engine, controller_step): no level of its own
 def sample_kernel(method, lp, xc, dxc, sig, w, Ts, advance, scratch, rates, law_, kind_, n_, n_par_, n_mc_):
     """One sample of the law: u_k -> w[wl.u:], signals -> sig, f_k -> dxc; then (if ``advance``) xc over Ts.
 
@@ -78,29 +78,36 @@ def sample_kernel(method, lp, xc, dxc, sig, w, Ts, advance, scratch, rates, law_
     (registry.Law.rates), 0 for the others; only zoh and tustin read it.
     """
     z = int(0)                          # int64 offsets: one compilation of the law serves every caller
-    law_call(law_, lp, xc, z, dxc, z, sig, z, w, z, 1, 0, kind_, n_, n_par_, n_mc_)
-    if not advance:
-        return
     wl = work_layout(kind_, n_, n_par_, n_mc_)
     n = wl.n
     nc = law_state_size(law_, n_, n_par_)
     nsig = law_n_signals(law_) * n
-    if method == RK4_HELD:
-        xt = 0
-        kk = nc
-        us = 5 * nc
-        ss = us + n
-        for i in range(n):
-            scratch[us + i] = w[wl.u + i]
-        for i in range(nsig):
-            scratch[ss + i] = sig[i]
-        for i in range(nc):
-            scratch[kk + i] = dxc[i]
-        for st in range(1, 4):
+    rk4 = advance and method == RK4_HELD
+    xt = 0                              # rk4-held's scratch: the stage state, the four slopes, u_k, signals
+    kk = nc
+    us = 5 * nc
+    ss = us + n
+    # One call site of the law for every stage: each call site is a copy of the law in the machine code
+    # (the engines inline it), and the law is the largest part of every engine that runs this.
+    for st in range(4 if rk4 else 1):
+        if st == 0:
+            src, dst, do = xc, dxc, z                 # f_k at xc_k -> dxc
+        else:
             c = 1.0 if st == 3 else 0.5
             for i in range(nc):
                 scratch[xt + i] = xc[i] + c * Ts * scratch[kk + (st - 1) * nc + i]
-            law_call(law_, lp, scratch, z, scratch, kk + st * nc, sig, z, w, z, 1, 0, kind_, n_, n_par_, n_mc_)
+            src, dst, do = scratch, scratch, kk + st * nc
+        law_call(law_, lp, src, z, dst, do, sig, z, w, z, 1, 0, kind_, n_, n_par_, n_mc_)
+        if st == 0 and rk4:
+            for i in range(n):
+                scratch[us + i] = w[wl.u + i]
+            for i in range(nsig):
+                scratch[ss + i] = sig[i]
+            for i in range(nc):
+                scratch[kk + i] = dxc[i]
+    if not advance:
+        return
+    if rk4:
         for i in range(nc):
             xc[i] += Ts / 6.0 * (scratch[kk + i] + 2.0 * scratch[kk + nc + i] + 2.0 * scratch[kk + 2 * nc + i]
                                  + scratch[kk + 3 * nc + i])
@@ -123,7 +130,7 @@ ST_DT = 4
 ST_INPUT = 5          # + k: the k-th measured / reference vector holds NaN or inf
 
 
-@njit(nrt=False)
+@njit(nrt=False, ir_inline=True)   # typed in its callers (guarded_step, the MuJoCo loop): no level of its own
 def controller_step(method, lp, rp, ref_given, xc, dxc, sig, w, scratch, rates, meta, t, dt, advance,
                     q, theta, qdot, thetadot, q_d, q_d_dot, q_d_ddot, law_, kind_, n_, n_par_, n_mc_):
     """Controller.step (advance = 1) and reset's torque (advance = 0) in one compiled call.

@@ -297,7 +297,8 @@ class Controller:
             a = None
         if a is None or a.dtype.kind not in "iuf":
             what = "complex" if a is not None and a.dtype.kind == "c" else type(v).__name__
-            raise ArgumentTypeError(f"{_INPUTS[k]}: must be {self.n} real numbers in {_UNITS[k]}, got {what} {v!r}")
+            raise ArgumentTypeError(f"{_INPUTS[k]}: must be {self.n} real numbers in {_UNITS[k]}, got {what} "
+                                    f"{_one_line(v)}")
         a = a.astype(float, copy=False)
         if a.shape != self._shape:
             raise ValueError(f"{_INPUTS[k]}: must have shape ({self.n},), one entry per joint in {_UNITS[k]}, "
@@ -376,7 +377,8 @@ class Controller:
         except (TypeError, ValueError):
             a = None
         if a is None or a.dtype.kind not in "iuf":
-            raise ArgumentTypeError(f"xc: must be {self._xc.size} real numbers (y1, y2, P_hat, d_hat), got {xc!r}")
+            raise ArgumentTypeError(f"xc: must be {self._xc.size} real numbers (y1, y2, P_hat, d_hat), got "
+                                    f"{_one_line(xc)}")
         a = a.astype(float)
         if a.shape != self._xc.shape:
             raise ValueError(f"xc: must have shape {self._xc.shape} (y1 [{self.n}], y2 [{self.n}], "
@@ -513,6 +515,12 @@ class Controller:
         law_eval(self.kernel, xc.copy(), 0, dxc, 0, sig, 0, w, wl)
         u = w[wl.u:wl.u + n].copy()
         return u, dxc, {name: sig[i * n:(i + 1) * n].copy() for i, name in enumerate(self._names)}
+
+
+def _one_line(v, limit: int = 200) -> str:
+    """repr(v) on one line (an array's repr spans several), cut at ``limit`` characters."""
+    r = " ".join(repr(v).split())
+    return r if len(r) <= limit else r[:limit - 3] + "..."
 
 
 def _scalar(name: str, v) -> float:

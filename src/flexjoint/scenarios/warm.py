@@ -21,10 +21,10 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 
 #: the engines a job can compile
-ENGINES = ("simulate", "batch", "sampled", "step", "metrics")
+ENGINES = ("simulate", "batch", "sampled", "step", "metrics", "mujoco")
 
 #: rough relative cost of each engine's compilation (the order jobs are handed out: longest first)
-_COST = {"batch": 4.0, "sampled": 3.0, "simulate": 2.0, "step": 1.5, "metrics": 1.0}
+_COST = {"batch": 4.0, "sampled": 3.0, "simulate": 2.0, "mujoco": 2.0, "step": 1.5, "metrics": 1.0}
 
 
 @dataclass(frozen=True)
@@ -104,6 +104,10 @@ def run_job(job: Job) -> tuple[str, float, dict]:
             vel = dict(qdot=x[2 * n:3 * n], thetadot=x[3 * n:4 * n]) if ctrl.full_state else {}
             ctrl.reset(0.0, q=x[:n], theta=x[n:2 * n], **vel)
             ctrl.step(dt, q=x[:n], theta=x[n:2 * n], dt=dt, **vel)
+        elif job.engine == "mujoco":
+            rate = 1.0 / (10 * dt)
+            simulate(plant, spec, ref, dist, T=20 / rate, dt=dt, physics="mujoco", control_rate=rate,
+                     nominal=kw.get("nominal"))
         elif job.engine == "metrics":
             from ..metrics.table1 import table1_metrics
             r = simulate(plant, spec, ref, dist, **{**kw, "sampled": None})

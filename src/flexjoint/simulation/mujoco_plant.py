@@ -126,20 +126,50 @@ def mujoco_loop(fn, m_ptr, d_ptr, qpos, qvel, ctrl, qfrc, qpos_idx, dof_idx, act
     nsig = sig.shape[0]
     nr = 0                                           # records of the callable reference used (qd_rec rows)
     r = r0
-    for k in range(k0, k1):
+    # the end of the run (k = k1 = samples): the law at T, as simulate() records it; one call site of the law's
+    # step for both (each call site is a copy of the law in the machine code)
+    end = 1 if k1 * sub == N and N % record_every == 0 else 0
+    for k in range(k0, k1 + end):
+        final = k == k1
         for i in range(2 * n):
             x[i] = qpos[qpos_idx[i]]
             x[2 * n + i] = qvel[dof_idx[i]]
         for i in range(nc):
             xc0[i] = xc[i]                           # the state this sample's law reads (recorded)
         kr = k - k0 if ref_given else 0             # the row of this sample's reference (a callable's)
-        st = controller_step(method, lp, rp, ref_given, xc, dxc, sig, w, scratch, rates, meta, k * Ts, Ts, 1,
-                             x[0:n], x[n:2 * n], x[2 * n:3 * n], x[3 * n:4 * n], refs[kr, 0:n], refs[kr, n:2 * n],
-                             refs[kr, 2 * n:3 * n], law_, kind_, n_, n_par_, n_mc_)
+        tk = N * dt if final else k * Ts
+        st = controller_step(method, lp, rp, ref_given, xc, dxc, sig, w, scratch, rates, meta, tk, Ts,
+                             0 if final else 1, x[0:n], x[n:2 * n], x[2 * n:3 * n], x[3 * n:4 * n],
+                             refs[kr, 0:n], refs[kr, n:2 * n], refs[kr, 2 * n:3 * n], law_, kind_, n_, n_par_, n_mc_)
         if st != 0:
             out_i[0] = k
             out_i[1] = r
             return LOOP_INPUT + st
+        if final:
+            T_out[r] = tk
+            for i in range(n):
+                v = 0.0
+                for p in range(pulses.shape[0]):
+                    if pulses[p, 0] <= tk and tk < pulses[p, 1]:
+                        v += pulses[p, 2 + i]
+                TAU_out[r, i] = v + dp[i] * math.sin(dp[n + i] * tk + dp[2 * n + i])
+            for i in range(4 * n):
+                X_out[r, i] = x[i]
+            for i in range(nc):
+                X_out[r, 4 * n + i] = xc0[i]
+            for i in range(n):
+                U_out[r, i] = w[u_at + i]
+            if ref_given:
+                for i in range(n):
+                    QD_out[r, i] = qd_rec[nr, i]
+            else:
+                reference_eval(rp, tk, rbuf, 0)
+                for i in range(n):
+                    QD_out[r, i] = rbuf[i]
+            for i in range(nsig):
+                S_out[r, i] = sig[i]
+            r += 1
+            break
         for i in range(n):
             ctrl[act_idx[i]] = w[u_at + i]           # eq. (2): u on the motors, held over the sample
         for s in range(sub):
@@ -193,43 +223,6 @@ def mujoco_loop(fn, m_ptr, d_ptr, qpos, qvel, ctrl, qfrc, qpos_idx, dof_idx, act
             out_i[2] = idx
             return LOOP_DIVERGED
     out_i[0] = k1
-    if k1 * sub == N and N % record_every == 0:       # the end of the run: the law at T, as simulate() records it
-        tN = N * dt
-        kr = k1 - k0 if ref_given else 0
-        for i in range(2 * n):
-            x[i] = qpos[qpos_idx[i]]
-            x[2 * n + i] = qvel[dof_idx[i]]
-        for i in range(nc):
-            xc0[i] = xc[i]
-        st = controller_step(method, lp, rp, ref_given, xc, dxc, sig, w, scratch, rates, meta, tN, Ts, 0,
-                             x[0:n], x[n:2 * n], x[2 * n:3 * n], x[3 * n:4 * n], refs[kr, 0:n], refs[kr, n:2 * n],
-                             refs[kr, 2 * n:3 * n], law_, kind_, n_, n_par_, n_mc_)
-        if st != 0:
-            out_i[1] = r
-            return LOOP_INPUT + st
-        T_out[r] = tN
-        for i in range(n):
-            v = 0.0
-            for p in range(pulses.shape[0]):
-                if pulses[p, 0] <= tN and tN < pulses[p, 1]:
-                    v += pulses[p, 2 + i]
-            TAU_out[r, i] = v + dp[i] * math.sin(dp[n + i] * tN + dp[2 * n + i])
-        for i in range(4 * n):
-            X_out[r, i] = x[i]
-        for i in range(nc):
-            X_out[r, 4 * n + i] = xc0[i]
-        for i in range(n):
-            U_out[r, i] = w[u_at + i]
-        if ref_given:
-            for i in range(n):
-                QD_out[r, i] = qd_rec[nr, i]
-        else:
-            reference_eval(rp, tN, rbuf, 0)
-            for i in range(n):
-                QD_out[r, i] = rbuf[i]
-        for i in range(nsig):
-            S_out[r, i] = sig[i]
-        r += 1
     out_i[1] = r
     return LOOP_OK
 
@@ -450,7 +443,7 @@ CONTROL_RATE_DEFAULT = 1e4
 
 
 def simulate_physics(physics, control_rate, plant, controller, reference, disturbance=None, *, T, dt, x0,
-                     record_every, blowup, settings, plant_changes, sampled, nominal) -> SimResult:
+                     record_every, blowup, settings, plant_changes, sampled, nominal, progress=None) -> SimResult:
     """simulate(..., physics=, control_rate=) for a physics other than ours: checks, then :func:`simulate_mujoco`."""
     if physics not in ("ours", "mujoco"):
         raise ValueError(f"physics: must be 'ours' or 'mujoco', got {physics!r}")
@@ -467,7 +460,8 @@ def simulate_physics(physics, control_rate, plant, controller, reference, distur
                          f"got {np.size(x0)}")
     return simulate_mujoco(plant, controller, reference, disturbance, T=T, dt=dt,
                            control_rate=CONTROL_RATE_DEFAULT if control_rate is None else control_rate,
-                           nominal=nominal, x0=x0, record_every=record_every, blowup=blowup, settings=settings)
+                           nominal=nominal, x0=x0, record_every=record_every, blowup=blowup, settings=settings,
+                           progress=progress)
 
 
 def mujoco_open_loop(plant, t, u, tau_d=None, *, x0=None, hold: str = "average", l2: float = 1.0) -> np.ndarray:
