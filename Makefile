@@ -18,9 +18,9 @@ paper: $(VENV)/.installed
 test: $(VENV)/.installed
 	$(PY) -m pytest -n auto --maxprocesses 4
 
-bench: $(VENV)/.installed
+bench: $(VENV)/.installed     # the quick benchmark into results/bench; --write-docs rewrites docs/performance.md
 	$(PY) -m pip install --quiet -e ".[bench]"
-	$(PY) benchmarks/run.py
+	$(PY) benchmarks/run.py --quick
 
 clean:
 	rm -rf $(VENV) results build *.egg-info

@@ -524,8 +524,17 @@ def ndof_report(quick=True, repeat=3, say=print, robot="panda"):
     model, plant, spec, ref, dist, x0 = robot_scenario(robot)
     slow = 1 if quick else repeat
     say(f"(g) {robot}: one closed-loop right-hand side, ours and Pinocchio's calls ...")
+    from flexjoint import _jit
+    pp = plant.kernel()
+    dims = (int(pp[0]), int(pp[1]), int(pp[2]), int(pp[3]))
+    _jit.specialise(*dims, on=False)
+    generic_rhs = closed_loop_rhs_ns(plant, spec, ref, x0, repeat=max(repeat, 5))   # n read at run time
+    generic_step = rk4_step_ns(plant, spec, ref, dist, x0, repeat=max(repeat, 3))
+    say(f"(g) {robot}: the same with n literal (the robot's own compilation, on request) ...")
+    _jit.specialise(*dims)
     ours_rhs = closed_loop_rhs_ns(plant, spec, ref, x0, repeat=max(repeat, 5))
     step = rk4_step_ns(plant, spec, ref, dist, x0, repeat=max(repeat, 3))
+    _jit.specialise(*dims, on=None)
     pin_ns = pinocchio_rhs_work_ns(model, repeat=max(repeat, 5))
     five = [pin_ns[k][1] for k in ("aba (plant)", "crba", "computeCoriolisMatrix", "computeGeneralizedGravity",
                                    "computeJointTorqueRegressor")]
@@ -567,11 +576,15 @@ def ndof_report(quick=True, repeat=3, say=print, robot="panda"):
              "unless said.  Reproduce: `python benchmarks/ndof.py --report` (or `python benchmarks/run.py --quick`).\n")
     L.append("| figure | what it measures | measured |")
     L.append("|---|---|---|")
-    L.append(f"| (g) ours, one right-hand side | the compiled closed-loop right-hand side (plant + RA-OFTC law + "
-             "reference: `closed_loop_kernel`, robot and law compiled in for n = 7), in a compiled loop at a moving "
-             f"state, as run.py times the two-link arm's | {ours_rhs[1] / 1e3:.2f} us (min {ours_rhs[0] / 1e3:.2f}) |")
+    L.append(f"| (g) ours, one right-hand side, n literal | the compiled closed-loop right-hand side (plant + RA-OFTC "
+             "law + reference: `closed_loop_kernel`, robot and law compiled in for n = 7: `flexjoint compile "
+             "--literal-n`, or flexjoint._jit.specialise), in a compiled loop at a moving state, as run.py times the "
+             f"two-link arm's | {ours_rhs[1] / 1e3:.2f} us (min {ours_rhs[0] / 1e3:.2f}) |")
+    L.append(f"| (g) ours, one right-hand side, n at run time | the same in the engines every n-DOF robot shares (the "
+             f"default: no compilation for a new robot) | {generic_rhs[1] / 1e3:.2f} us (min "
+             f"{generic_rhs[0] / 1e3:.2f}) |")
     L.append(f"| (g) ours, one RK4 step | `rk4_core`, 4 right-hand sides and the update of {loop['states']} states, "
-             f"nothing recorded | {step[1] / 1e3:.1f} us |")
+             f"nothing recorded: n literal / n at run time | {step[1] / 1e3:.1f} us / {generic_step[1] / 1e3:.1f} us |")
     for k, v in zip(("aba (plant)", "crba", "computeCoriolisMatrix", "computeGeneralizedGravity",
                      "computeJointTorqueRegressor"), five):
         L.append(f"| (g) Pinocchio `pin.{k.split()[0]}` | one call from Python | {v / 1e3:.2f} us |")
@@ -618,7 +631,9 @@ def ndof_report(quick=True, repeat=3, say=print, robot="panda"):
              f"(from Python): {ratio_rhs:.2f} x and {ours_rhs[1] / pin_py:.2f} x, i.e. ours is "
              f"{1 / ratio_rhs:.2f} x / {pin_py / ours_rhs[1]:.2f} x faster (on the minima, the uncontended estimate: "
              f"{ours_rhs[0] / 1e3:.2f} us against {pin_cpp_min / 1e3:.2f} us in C++, {pin_cpp_min / ours_rhs[0]:.2f} x "
-             f"faster) | {'yes' if ratio_rhs <= 2 else 'no'} |")
+             f"faster); with n at run time {generic_rhs[1] / 1e3:.2f} us, {pin_cpp / generic_rhs[1]:.2f} x / "
+             f"{pin_py / generic_rhs[1]:.2f} x faster | {'yes' if ratio_rhs <= 2 else 'no'} "
+             f"({'yes' if generic_rhs[1] / pin_cpp <= 2 else 'no'} with n at run time) |")
     L.append(f"| (h) the 3-s loop >= 5 x faster than Pinocchio + solve_ivp RK45 (rtol 1e-6) at equal accuracy | "
              f"{speed:.1f} x (error {loop['ours_err']:.1e} against {loop['pin_err']:.1e} rad) | "
              f"{'yes' if speed >= 5 and loop['ours_err'] <= loop['pin_err'] else 'no'} |")
@@ -680,7 +695,7 @@ def ndof_report(quick=True, repeat=3, say=print, robot="panda"):
                "once for every robot, by a helper process on the second core when a URDF robot is loaded on a cold "
                "cache.")
     L.append("")
-    figs = dict(ours_rhs=ours_rhs, step=step, pin=pin_ns, pin_py=pin_py, pin_cpp=pin_cpp, pin_cpp_min=pin_cpp_min, loop=loop,
+    figs = dict(ours_rhs=ours_rhs, step=step, generic_rhs=generic_rhs, generic_step=generic_step, pin=pin_ns, pin_py=pin_py, pin_cpp=pin_cpp, pin_cpp_min=pin_cpp_min, loop=loop,
                 batch=(bw, bi, bd, bw5, bi5, bd5), cold=cold, phases=phases, warm=warm, after=after,
                 paper_cold=paper_cold, target=target)
     return L, figs

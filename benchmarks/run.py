@@ -1,6 +1,6 @@
 """flexjoint speed benchmark: our engine against what a user would otherwise write.
 
-    python benchmarks/run.py [--quick] [--out docs/performance.md]
+    python benchmarks/run.py [--quick] [--out FILE | --write-docs]
 
 Measures in one process (warm-up, then the median of --repeat runs):
   (a) the paper scenario (RA-OFTC implementable, 3 s) on our engine at dt = 1e-4 and at the automatic dt;
@@ -15,9 +15,13 @@ Measures in one process (warm-up, then the median of --repeat runs):
       Pinocchio + solve_ivp at equal accuracy, batch runs per second, cold starts (benchmarks/ndof.py);
   (m1)-(m4) the closed loop on MuJoCo against mj_step alone, per robot (benchmarks/mujoco_loop.py; its own
       section of the page, skipped with --no-mujoco);
+  (k) compile time: each engine cold per robot size, a robot never seen, `flexjoint paper` and
+      `flexjoint compare` cold and warm (benchmarks/compile_times.py; skipped with --no-compile);
 plus the cost of one right-hand side against its arithmetic floor.
-Accuracy: max |q - q_ref| against DOP853 (rtol = atol = 1e-12, piecewise).
-Writes the table to docs/performance.md with the machine and the command.
+Accuracy: max |q - q_ref| against DOP853 (rtol = atol = 1e-12, piecewise; it takes about 25 min, so it is
+cached in benchmarks/.cache, and --quick without that cache takes our own RK4 at dt = 1e-5 instead, which
+agrees with it to about 2e-14 rad).
+Writes the page to results/bench/performance.md (--out), or to docs/performance.md with --write-docs.
 """
 from __future__ import annotations
 
@@ -239,15 +243,21 @@ def paper_process(cold: bool):
 CACHE = HERE / ".cache" / "dop853_reference.npz"
 
 
-def reference_solution(T):
-    """DOP853, rtol = atol = 1e-12, piecewise; cached in benchmarks/.cache (it takes minutes)."""
+def reference_solution(T, quick=False):
+    """(t, q, wall s, what): DOP853, rtol = atol = 1e-12, piecewise, cached in benchmarks/.cache (it takes about
+    25 min); with ``quick`` and no cache, our RK4 at dt = 1e-5 instead (its own error is about 1e-14 rad)."""
     src = (HERE / "baselines.py").read_bytes()
     import hashlib
     key = hashlib.sha1(src + repr(T).encode() + b"dense-1e-5").hexdigest()
     if CACHE.exists():
         d = np.load(CACHE)
         if str(d["key"]) == key:
-            return d["t"], d["q"], float(d["wall"])
+            return d["t"], d["q"], float(d["wall"]), "DOP853 at rtol = atol = 1e-12"
+    if quick:
+        sc = PaperScenario()
+        t0 = time.perf_counter()
+        r = simulate(sc.plant(), RAOFTC(), sc.reference(), sc.disturbance(), T=T, dt=1e-5)
+        return r.t, r.q, time.perf_counter() - t0, "our RK4 at dt = 1e-5 (it agrees with DOP853 at 1e-12 to 2e-14 rad)"
     print("reference: DOP853, rtol = atol = 1e-12 (minutes; cached afterwards) ...", file=sys.stderr, flush=True)
     t0 = time.perf_counter()
     t, x = baselines.run_solve_ivp(T=T, method="DOP853", rtol=1e-12, atol=1e-12,
@@ -255,7 +265,7 @@ def reference_solution(T):
     wall = time.perf_counter() - t0
     CACHE.parent.mkdir(exist_ok=True)
     np.savez_compressed(CACHE, t=t, q=x[:, :2], wall=wall, key=key)
-    return t, x[:, :2], wall
+    return t, x[:, :2], wall, "DOP853 at rtol = atol = 1e-12"
 
 
 def main(argv=None):
@@ -263,10 +273,16 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--quick", action="store_true", help="fewer repeats of the slow baselines (b), (c)")
     ap.add_argument("--batch", type=int, default=1000)
-    ap.add_argument("--out", default=str(HERE.parent / "docs" / "performance.md"))
+    ap.add_argument("--out", default=str(HERE.parent / "results" / "bench" / "performance.md"),
+                    help="where the page goes (default results/bench/performance.md)")
+    ap.add_argument("--write-docs", action="store_true", help="write the page to docs/performance.md")
     ap.add_argument("--no-ndof", action="store_true", help="skip the n-DOF (Panda) section (g)-(j)")
     ap.add_argument("--no-mujoco", action="store_true", help="skip the MuJoCo section (benchmarks/mujoco_loop.py)")
+    ap.add_argument("--no-compile", action="store_true", help="skip the compile-time section (k)")
     args = ap.parse_args(argv)
+    if args.write_docs:
+        args.out = str(HERE.parent / "docs" / "performance.md")
+    t_start = time.perf_counter()
     slow_repeat = 1 if args.quick else args.repeat
     sc = PaperScenario()
     plant, ref, dist = sc.plant(), sc.reference(), sc.disturbance()
@@ -276,7 +292,7 @@ def main(argv=None):
 
     say("unit costs of this machine ...")
     cos_ns, pair_ns, flop_ns, flop_tp_ns = trig_cost_ns()      # first, in a quiet process
-    t_ref, q_ref, ref_wall = reference_solution(T)
+    t_ref, q_ref, ref_wall, ref_what = reference_solution(T, quick=args.quick)
     t_ref, uniq = np.unique(t_ref, return_index=True)
     q_ref = q_ref[uniq]
 
@@ -316,9 +332,16 @@ def main(argv=None):
         w = statistics.median(whole)
         batch.append((nrun, w, nrun / w, int(out.table["diverged"].sum()), statistics.median(inner)))
 
-    say("(e) flexjoint paper processes ...")
-    cold = paper_process(cold=True)
-    warm = statistics.median([paper_process(cold=False) for _ in range(3)])
+    compile_lines, compile_figs = [], None
+    if not args.no_compile:
+        import compile_times
+        compile_lines, compile_figs = compile_times.report(say=say)
+    if compile_figs is not None:                # (e) is (k)'s flexjoint paper, cold and warm
+        cold, warm = compile_figs["commands"]["paper_cold"], compile_figs["commands"]["paper_warm"]
+    else:
+        say("(e) flexjoint paper processes ...")
+        cold = paper_process(cold=True)
+        warm = statistics.median([paper_process(cold=False) for _ in range(3)])
 
     say("right-hand side and RK4 step cost ...")
     rhs_ns = rhs_cost_ns(sc)
@@ -351,7 +374,7 @@ def main(argv=None):
     lines.append(f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
                  f"Python {platform.python_version()}, {platform.platform()}.")
     lines.append("Wall times are medians after a warm-up; ratios are against (b) in the same process. "
-                 f"Accuracy is max |q - q_ref| against DOP853 at rtol = atol = 1e-12 (which took {ref_wall:.1f} s).\n")
+                 f"Accuracy is max |q - q_ref| against {ref_what} (which took {ref_wall:.1f} s).\n")
     lines.append("| run | wall (s) | speed-up vs (b) | max error (rad) | repeats |")
     lines.append("|---|---|---|---|---|")
     for label, w, e, nrep in rows:
@@ -420,11 +443,15 @@ def main(argv=None):
     lines.append(f"| (f) Controller.step <= 10 us median from Python | {ctl_med:.2f} us | "
                  f"{'yes' if ctl_med <= 10 else 'no'} |")
     lines.append("")
+    lines.extend(compile_lines)
     lines.extend(ndof_lines)
     lines.extend(mujoco_lines)
     lines.append((HERE / "performance_notes.md").read_text() if (HERE / "performance_notes.md").exists() else "")
+    lines.append(f"\n(The whole benchmark took {time.perf_counter() - t_start:.0f} s.)")
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
+    say(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -31,6 +32,26 @@ def pytest_unconfigure(config):
         except ProcessLookupError:
             pass
         proc.wait(timeout=30)
+
+
+@pytest.fixture
+def seeded_cache(tmp_path):
+    """make(*leave_out) -> a NUMBA_CACHE_DIR for a subprocess: a copy of this session's compile cache less the
+    entries of the functions whose "module.qualname" starts with one of ``leave_out``, so that a test of what
+    happens on a cold cache compiles those and loads the rest (on a cold session cache it compiles all)."""
+    def make(*leave_out):
+        from flexjoint import _jit
+        src, dst = Path(_jit.CACHE_DIR), tmp_path / "cache"
+        (dst / "kernels").mkdir(parents=True, exist_ok=True)
+        if src.is_dir():
+            for f in src.iterdir():
+                if f.suffix in (".nbc", ".nbd") and not f.name.startswith(tuple(leave_out)):
+                    try:
+                        os.link(f, dst / "kernels" / f.name)       # entries are replaced, never edited in place
+                    except OSError:
+                        shutil.copy2(f, dst / "kernels" / f.name)
+        return dst
+    return make
 
 
 @pytest.fixture(scope="session")

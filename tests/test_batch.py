@@ -115,7 +115,7 @@ def test_the_lane_loop_is_vectorised(tmp_path):
 
     Whether LLVM vectorises also depends on its cost model for the CPU: for AMD Zen 3 (znver3) it keeps
     the same loop scalar.  So on x86-64 the check compiles for one fixed AVX2 target, Intel Haswell (code
-    that every AVX2 machine runs), in a process of its own with an empty cache; elsewhere for the host."""
+    that every AVX2 machine runs), in a process of its own; elsewhere for the host."""
     import os
     import platform
     import subprocess
@@ -123,7 +123,9 @@ def test_the_lane_loop_is_vectorised(tmp_path):
     pytest.importorskip("numba")
     if os.environ.get("NUMBA_DISABLE_JIT") == "1":
         pytest.skip("NUMBA_DISABLE_JIT=1")
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    # the session's cache: the callees for this target are compiled once, and lanes_rhs afresh every time
+    # (the fresh copy is never cached); entries for another CPU target are keyed apart (flexjoint/_cache.py)
+    env = dict(os.environ)
     if platform.machine().lower() in ("x86_64", "amd64"):
         env.update(NUMBA_CPU_NAME="haswell", NUMBA_CPU_FEATURES="")
     out = subprocess.run([sys.executable, "-c", _VECTORISED], env=env, capture_output=True, text=True, timeout=600)

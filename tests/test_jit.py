@@ -3,6 +3,7 @@ import os
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -104,8 +105,9 @@ _BACKGROUND = textwrap.dedent("""
 """)
 
 
-def test_compile_in_background_fills_the_cache(tmp_path):
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+def test_compile_in_background_fills_the_cache(seeded_cache):
+    """A helper process compiles the metrics kernels into the shared cache (here one without them)."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(seeded_cache("flexjoint.metrics.")))
     env.pop("NUMBA_DISABLE_JIT", None)
     out = subprocess.run([sys.executable, "-c", _BACKGROUND], env=env, capture_output=True, text=True, timeout=180)
     assert out.returncode == 0, out.stderr
@@ -126,16 +128,96 @@ _NDOF_HELPER = textwrap.dedent("""
 """)
 
 
-def test_a_urdf_robot_on_a_cold_cache_compiles_the_ndof_kernels_beside(tmp_path):
-    """Loading a URDF robot with an empty cache starts one helper process that compiles the n-DOF kernels
-    every run needs (models/plant.py::compile_ndof_kernels) into the shared cache, while this process goes
-    on; this process compiled none of them itself."""
+def test_a_urdf_robot_on_a_cold_cache_compiles_the_ndof_kernels_beside(seeded_cache):
+    """Loading a URDF robot on a cache without the n-DOF kernels starts one helper process that compiles the
+    kernels every run needs (models/plant.py::compile_ndof_kernels) into the shared cache, while this process
+    goes on; this process compiled none of them itself.  (The cache is a copy of the session's less the n-DOF
+    and plant kernels: the helper is started by their absence, and compiles them.)"""
     pytest.importorskip("pinocchio")
     if (os.cpu_count() or 1) < 2:
         pytest.skip("one core: no helper (it would only compete)")
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(seeded_cache("flexjoint.models.ndof.",
+                                                           "flexjoint.models.plant.plant_kernel")))
     env.pop("NUMBA_DISABLE_JIT", None)
     env.pop("FLEXJOINT_COMPILE_HELPER", None)
     out = subprocess.run([sys.executable, "-c", _NDOF_HELPER], env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     assert out.stdout.split() == ["False", "0", "True", "1", "True"]
+
+
+# ---- n-DOF robots: the engines take n at run time, one compilation for every robot
+
+def _ndof_plant():
+    pytest.importorskip("pinocchio")
+    from flexjoint import FlexibleJointPlant
+    from flexjoint.models.robots import two_link_arm
+    return FlexibleJointPlant(two_link_arm().rigid_model(J=(0.11, 0.07), base=True), K=(1.2e4, 8e3))
+
+
+def test_shared_ndof_engines_and_a_literal_n_compilation_give_the_same_run():
+    """An n-DOF robot runs the engines compiled for every n (n an int64 in the signature), unless asked for its
+    own literal-n compilation (flexjoint._jit.specialise); both runs are the same bit for bit."""
+    from flexjoint import SpongComposite, simulate, _jit
+    from flexjoint.simulation.reference import SumOfSines
+    plant = _ndof_plant()
+    ref = SumOfSines([[0.1], [0.2]], [[3.0], [2.0]], [[0.5], [1.0]], [0.0, 0.1])
+    x0 = plant.rest_state(np.array([0.02, -0.03]))
+    pp = plant.kernel()
+    dims = tuple(int(v) for v in pp[:4])
+
+    def n_types():
+        return {str(s[-3]) for s in getattr(rk4_core, "signatures", []) if str(s[-4]) == f"Literal[int]({dims[0]})"}
+    _jit.specialise(*dims, on=False)
+    try:
+        a = simulate(plant, SpongComposite(), ref, None, T=0.03, dt=1e-4, x0=x0)
+        if hasattr(rk4_core, "signatures"):
+            assert "int64" in n_types()
+        _jit.specialise(*dims, on=True)
+        b = simulate(plant, SpongComposite(), ref, None, T=0.03, dt=1e-4, x0=x0)
+        if hasattr(rk4_core, "signatures"):
+            assert f"Literal[int]({dims[1]})" in n_types()
+    finally:
+        _jit.specialise(*dims, on=None)
+    assert np.abs(a.x[:, :2] - a.x[0, :2]).max() > 1e-4                  # it moved
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.u, b.u)
+
+
+_NEW_ROBOT = textwrap.dedent("""
+    import json, sys
+    from flexjoint.scenarios import schema
+    from flexjoint.simulation.simulate import simulate
+    from flexjoint._jit import cache_report
+    sc = schema.load(sys.argv[1])
+    r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, T=0.01, dt=1e-4, x0=sc.x0)
+    rep = cache_report()
+    print(json.dumps({"misses": rep["misses"], "compiled": rep["compiled"], "n": sc.plant.n}))
+""")
+
+
+def test_a_robot_never_seen_compiles_nothing(tmp_path, seeded_cache):
+    """Once an n-DOF robot has run a law, a robot never seen (a 4-DOF arm with its own J and K) runs the same
+    law with nothing to compile: a fresh process on a copy of this session's cache reports no miss."""
+    pytest.importorskip("pinocchio")
+    import json
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    try:
+        import compile_times
+    finally:
+        sys.path.pop(0)
+    from flexjoint.scenarios import schema
+    from flexjoint.simulation.simulate import simulate
+    # the shared engines, compiled (or loaded) in this session
+    data = schema.set_path(schema.packaged_data("three-link-tracking"), "controller", {"kind": "spong-composite"})
+    sc = schema.build(data)
+    simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, T=0.001, dt=1e-4, x0=sc.x0)
+    (tmp_path / "arm4.urdf").write_text(compile_times.ARM4_URDF)
+    (tmp_path / "arm4.toml").write_text(compile_times.ARM4_TOML)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(seeded_cache()), FLEXJOINT_COMPILE_HELPER="0")
+    env.pop("NUMBA_DISABLE_JIT", None)
+    out = subprocess.run([sys.executable, "-c", _NEW_ROBOT, str(tmp_path / "arm4.toml")], env=env,
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert got["n"] == 4
+    assert got["misses"] == 0, got["compiled"]

@@ -238,21 +238,31 @@ def literal_entry(fn, args, literal):
     return entry
 
 
-#: robots (kind, n, n_par, n_mc) whose engines are compiled with n literal (:func:`specialise`)
+#: robots (kind, n, n_par, n_mc) whose engines are compiled with n literal, or n read at run time even where a
+#: literal-n compilation is cached (:func:`specialise`)
 LITERAL_N_ROBOTS: set = set()
+GENERIC_N_ROBOTS: set = set()
 #: FLEXJOINT_LITERAL_N=1: every n-DOF robot's engines compiled for its literal n
 _LITERAL_N_ALL = os.environ.get("FLEXJOINT_LITERAL_N", "") not in ("", "0")
 
 
-def specialise(kind: int, n: int, n_par: int, n_mc: int, on: bool = True) -> None:
-    """Compile (or stop compiling) the engines of the n-DOF robot with these dimensions for its literal n.
+def specialise(kind: int, n: int, n_par: int, n_mc: int, on: bool | None = True) -> None:
+    """Choose how the engines of the n-DOF robot with these dimensions are compiled.
 
-    A literal n gives constant trip counts and offsets (unrolled loops; docs/performance-notes.md measures the
-    gain) at the price of a compilation per robot and engine.  Without it an n-DOF robot runs the engines
-    compiled once for every n.  A specialisation already in the cache is used whether or not it was asked for
-    in this process (the results are the same, bit for bit).
+    ``on=True``: for its literal n (constant trip counts and offsets, unrolled loops: docs/performance.md
+    measures the gain), at the price of a compilation per robot and engine.  ``on=False``: the engines
+    compiled once for every n (n read at run time), even where a literal-n compilation is cached.
+    ``on=None`` (the default state): the shared engines, or the robot's own literal-n compilation where the
+    cache already holds it (the results are the same, bit for bit).
     """
-    (LITERAL_N_ROBOTS.add if on else LITERAL_N_ROBOTS.discard)((int(kind), int(n), int(n_par), int(n_mc)))
+    key = (int(kind), int(n), int(n_par), int(n_mc))
+    LITERAL_N_ROBOTS.discard(key)
+    GENERIC_N_ROBOTS.discard(key)
+    if on is True:
+        LITERAL_N_ROBOTS.add(key)
+    elif on is False:
+        GENERIC_N_ROBOTS.add(key)
+    _POLICY.clear()
 
 
 def _dims_policy(fn, args, literal):
@@ -264,10 +274,12 @@ def _dims_policy(fn, args, literal):
     dims = tuple(int(args[i]) for i in last)
     if dims[0] == TWO_LINK or dims in LITERAL_N_ROBOTS or _LITERAL_N_ALL:
         return literal
+    generic = tuple(i for i in literal if i not in last[1:])
+    if dims in GENERIC_N_ROBOTS:
+        return generic
     memo = (fn, literal, dims, *map(_type_key, args))
     got = _POLICY.get(memo)
     if got is None:
-        generic = tuple(i for i in literal if i not in last[1:])
         got = _POLICY[memo] = literal if _literal_cached(fn, args, literal) else generic
     return got
 
