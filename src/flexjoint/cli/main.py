@@ -97,6 +97,25 @@ def _law_names() -> list[str]:
     return names()
 
 
+def _plugin_flag(parser) -> None:
+    parser.add_argument("--plugin", action="append", default=[], metavar="MODULE",
+                        help="import a module (or .py file) that registers a control law, before anything else "
+                             "(docs/extending.md, 'Plug-ins'); also $FLEXJOINT_PLUGINS and installed entry points")
+
+
+def _plugins_named(argv) -> list[str]:
+    """The --plugin values of a command line (read before the parser is built: its --controller choices
+    include the plug-ins' laws)."""
+    out = []
+    argv = list(argv)
+    for i, a in enumerate(argv):
+        if a == "--plugin" and i + 1 < len(argv):
+            out.append(argv[i + 1])
+        elif a.startswith("--plugin="):
+            out.append(a.split("=", 1)[1])
+    return out
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .. import __version__
     p = _Parser(prog="flexjoint", description="Simulate, control and study flexible-joint robot manipulators.")
@@ -205,6 +224,17 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("--T", type=_positive(), default=3.0, help="duration in s (default 3)")
     ps.add_argument("--no-disturbance", action="store_true", help="leave out the section-6 torque pulses")
     ps.add_argument("--out", required=True, help="output folder")
+
+    pf = sub.add_parser("conform", help="check a registered law through every engine and against its own "
+                                        "equations (docs/extending.md, 'Conformance')")
+    pf.add_argument("law", help="a registered controller's name (a plug-in's too: --plugin)")
+    pf.add_argument("--robot", action="append", default=[], metavar="ROBOT",
+                    help="two-link, three-link, panda, or a URDF / MJCF file; repeat for several (default: the "
+                         "first three)")
+    pf.add_argument("--check", default=None, metavar="NAMES",
+                    help="comma list of checks (default: all; see docs/extending.md, 'Conformance')")
+    for parser in (pr, pw, pt, pm, pc, pu, pk, ps, pf):
+        _plugin_flag(parser)
     return p
 
 
@@ -228,6 +258,23 @@ def _cmd_paper(args) -> int:
     print(table1_markdown(table1_rows(run["metrics"])))
     say(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - t0:.1f} s")
     return 0
+
+
+def _cmd_conform(args) -> int:
+    from ..conformance import ROBOTS, cases, check
+    from ..conformance.cases import check_robot
+    from ..controllers.registry import get
+    law = get(args.law)
+    robots = [check_robot(r) for r in args.robot] or list(ROBOTS)
+    todo = cases(law.name, robots, args.check.split(",") if args.check else None)
+    print(f"flexjoint conform: {law.name} ({law.title}), {len(todo)} checks on {', '.join(robots)}", flush=True)
+
+    def progress(robot, name, outcome, secs):
+        print(f"  {robot:12s} {name:16s} {'pass' if outcome == 'pass' else outcome}"
+              + (f" ({secs:.1f} s)" if name != "*" else ""), flush=True)
+    failures = check(law.name, robots, [c for c in dict.fromkeys(c for _, c in todo)], progress=progress)
+    print("result: conforms" if not failures else f"result: {len(failures)} of {len(todo)} checks FAILED")
+    return 0 if not failures else EXIT_FAILED
 
 
 def _cmd_compile(args) -> int:
@@ -540,12 +587,20 @@ def main(argv=None) -> int:
 
 
 def _main(argv) -> int:
+    from ..controllers.plugins import PluginError, add_to_env, load_plugins
+    named = _plugins_named(sys.argv[1:] if argv is None else argv)
+    try:
+        load_plugins(named)                   # --plugin, $FLEXJOINT_PLUGINS, entry points: before the parser
+    except PluginError as exc:
+        print(f"flexjoint: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    add_to_env(named)                         # the processes this command starts import them too
     args = build_parser().parse_args(argv)
     from ..simulation.result import DivergenceError
     try:
         commands = {"paper": _cmd_paper, "simulate": _cmd_simulate, "scenarios": _cmd_scenarios, "run": _cmd_run,
                     "sweep": _cmd_sweep, "plot": _cmd_plot, "study": _cmd_study, "check": _cmd_check,
-                    "tune": _cmd_tune, "compare": _cmd_compare, "compile": _cmd_compile}
+                    "tune": _cmd_tune, "compare": _cmd_compare, "compile": _cmd_compile, "conform": _cmd_conform}
         return commands[args.command](args)
     except DivergenceError as exc:
         print(f"flexjoint: error: {exc}", file=sys.stderr)

@@ -258,6 +258,10 @@ def _two_link_jet(lp, Po, mco, x, qo, d1o, d2o, d3o, d4o, out, t0o, t1o, t2o, Mo
 
 #: step of the jet's finite differences in units of the trajectory's time scale (eps^(1/6), module docstring)
 JET_STEP = 2.0e-3
+#: how closely a law built on the jet agrees with its exact numpy reference (registry.Reference.rtol): the
+#: n-DOF jet's tau'' carries about 5 eps |tau| / h^2 of rounding, which reaches u through J K^-1 tau''
+#: (measured: 1.4e-10 of |u| for feedback linearisation on the Panda, with q'''' = v near 3e5 rad/s^4)
+JET_RTOL = 1e-9
 
 
 @njit(nrt=False)

@@ -427,3 +427,32 @@ def freeze(spec):
 TUNING_SPACE = {"controller.gains.Ks": (1.0, 1000.0), "controller.gains.Lambda": (2.0, 200.0),
                 "controller.gains.KP": (0.1, 10.0), "controller.gains.KD": (1e-3, 0.3),
                 "controller.gains.Gamma": (10.0, 1e5), "controller.gains.Gamma_d": (1.0, 1000.0)}
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The references (registry.Reference): the equations in plain numpy, for the conformance checker
+# ---------------------------------------------------------------------------------------------------------
+def reference_parameters(spec, plant) -> dict:
+    """The law's parameters for ``plant`` as numpy arrays (per joint: n; Gamma: n_par; Gamma_d, a, d_hat0: 3),
+    with the plant's nominal P, J, K (the checked values of spec._common and spec._specific)."""
+    rig = plant.rigid
+    n, n_par = rig.n, rig.n_par
+    d = spec._common(n, n_par)
+    d.update(spec._specific(n, n_par))
+    sizes = {"Gamma": n_par, "Gamma_d": 3, "a": 3, "d_hat0": 3, "P_hat0": n_par}
+    sizes.update((k, n) for k in ("Lam", "Ks", "KP", "KD", "A1", "B1", "A2", "B2", "kp", "kv"))
+    out = {k: np.broadcast_to(np.asarray(v, float), (sizes[k],)).copy() if k in sizes else v for k, v in d.items()}
+    out.setdefault("P_hat0", np.asarray(rig.P, float).copy())
+    out.update(P=np.asarray(rig.P, float), J=np.asarray(plant.J, float), K=np.asarray(plant.K, float))
+    return out
+
+
+def reference_blocks(xc, n, n_par):
+    """y1, y2, P_hat, d_hat of the controller state (views)."""
+    return xc[:n], xc[n:2 * n], xc[2 * n:2 * n + n_par], xc[2 * n + n_par:2 * n + n_par + 3]
+
+
+def reference_h0(M_hat, J, u_s, CqG):
+    """h0 = M_hat (M_hat + J)^-1 u_s + J (M_hat + J)^-1 (C_hat q' + G_hat), eq. (13) with mu = 0."""
+    MJ = M_hat + np.diag(J)
+    return M_hat @ np.linalg.solve(MJ, u_s) + J * np.linalg.solve(MJ, CqG)

@@ -33,13 +33,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from .._jit import njit
 from .._layout import work_layout
 from .._linalg import solve_spd
 from ..models.rigid import rigid_trig
 from . import _baseline as bl
-from .pd_gravity import REF_DERIVATIVES
-from .registry import Law, register
+from .pd_gravity import REF_DERIVATIVES, reference_filter_initial
+from ._baseline import JET_RTOL
+from .registry import Law, Reference, register
 
 N_GAINS = 2          # pole, ref_filter
 SIGNALS = ("e", "q_dd", "q_ddd", "v")
@@ -135,6 +138,28 @@ def feedback_linearisation_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code
         w[wl.u + i * S] = lp[bo.J + i * S] * thdd + Ki * (w[mth + i * S] - w[mq + i * S])   # (F4)
 
 
+def feedback_linearisation_reference(spec, plant, xc, x, model):
+    """(F1)-(F6) in plain numpy (registry.Reference), q_d''' and q_d'''' from the reference filter of (P3)."""
+    p, a = (np.asarray(g, float) for g in spec._gains(plant.n))
+    J, K = np.asarray(plant.J, float), np.asarray(plant.K, float)
+    n = plant.n
+    z3, z4 = xc[:n], xc[n:2 * n]
+    v3 = a * (x.ddq_d - z3)                                                # q_d''' by the filter
+    v4 = a * (v3 - z4)                                                     # q_d''''
+    d3, d4 = (np.zeros(n), np.zeros(n)) if spec.reference_derivatives == "neglect" else (v3, v4)
+    q, qd, zero = x.q, x.qdot, np.zeros(n)
+    M = model.M(q)
+    qdd = np.linalg.solve(M, K * (x.theta - q) - model.inverse_dynamics(q, qd, zero))   # (F1)
+    dtau0 = model.jet(q, qd, qdd, zero, zero)[1]                                         # (F2): tau' at q''' = 0
+    qddd = np.linalg.solve(M, K * (x.thetadot - qd) - dtau0)                             # (F2)
+    k3, k2, k1, k0 = 4 * p, 6 * p ** 2, 4 * p ** 3, p ** 4                               # (F6)
+    e = x.q_d - q
+    v = d4 + k3 * (d3 - qddd) + k2 * (x.ddq_d - qdd) + k1 * (x.dq_d - qd) + k0 * e    # (F5)
+    ddtau = model.jet(q, qd, qdd, qddd, v)[2]                                            # (F3), q'''' = v
+    u = J * (qdd + ddtau / K) + K * (x.theta - q)                                        # (F4)
+    return u, np.concatenate([v3, v4]), dict(e=e, q_dd=qdd, q_ddd=qddd, v=v)
+
+
 LAW = register(Law(
     name="feedback-linearisation", title="FL", spec=FeedbackLinearisation, kernel=feedback_linearisation_kernel,
     writes_trig=True, state_size=state_size, packed_size=packed_size, signals=SIGNALS,
@@ -142,5 +167,8 @@ LAW = register(Law(
     state_blocks=(("z3", lambda n, n_par: n), ("z4", lambda n, n_par: n)), freeze=lambda spec: spec,
     conditions=None, filter_rates=bl.reference_filter_rates(1), code=bl.baseline_code,
     tuning_space={"controller.gains.pole": (5.0, 300.0), "controller.gains.ref_filter": (100.0, 5000.0)},
+    reference=Reference(feedback_linearisation_reference, reference_filter_initial,
+                        variants=({"reference_derivatives": "neglect"},),
+                        rtol=JET_RTOL),
     description="exact feedback linearisation of Spong's reduced model, linear 4th-order outer loop",
     references="Spong (1987) ASME J. Dyn. Sys. Meas. Control 109; docs/controllers.md"))

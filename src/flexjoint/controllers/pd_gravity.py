@@ -36,11 +36,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from .._jit import njit
 from .._layout import work_layout
 from ..models.rigid import rigid_trig
 from . import _baseline as bl
-from .registry import Law, register
+from ._baseline import JET_RTOL
+from .registry import Law, Reference, register
 
 COMPENSATIONS = {"constant": 0, "online": 1}
 MODES = {"regulation": 0, "tracking": 1}
@@ -159,11 +162,50 @@ def pd_gravity_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind_, n_
         w[wl.u + i * S] = sig[S_pd + i * S] + sig[S_ff + i * S]                       # (T2), (D1), (P2)
 
 
+def pd_gravity_reference(spec, plant, xc, x, model):
+    """(T1)-(P3) in plain numpy (registry.Reference); the measured theta' and the reference filter's state."""
+    KP, KD, a = (np.asarray(g, float) for g in spec._gains(plant.n))
+    J, K = np.asarray(plant.J, float), np.asarray(plant.K, float)
+    n = plant.n
+    z3, z4 = xc[:n], xc[n:2 * n]
+    v3 = a * (x.ddq_d - z3)                                               # (P3): q_d''' by the filter
+    v4 = a * (v3 - z4)                                                    # (P3): q_d''''
+    d3, d4 = (np.zeros(n), np.zeros(n)) if spec.reference_derivatives == "neglect" else (v3, v4)
+    e = x.q_d - x.q
+    q_bar = x.q_d
+    if spec.mode == "regulation":
+        G_d = model.G(x.q_d)
+        theta_d = x.q_d + G_d / K                                         # (T1)
+        u_pd = KP * (theta_d - x.theta) - KD * x.thetadot                 # (T2)
+        if spec.compensation == "online":
+            q_bar = x.theta - G_d / K                                     # (D1): q_bar_0
+            for _ in range(spec.iterations):
+                q_bar = x.theta - model.G(q_bar) / K                      # (D2)
+        u_ff = model.G(q_bar)                                             # (T2), (D1)
+    else:
+        tau, dtau, ddtau = model.jet(x.q_d, x.dq_d, x.ddq_d, d3, d4)     # tau_d, tau_d', tau_d''
+        theta_d = x.q_d + tau / K                                         # (P1)
+        dtheta_d = x.dq_d + dtau / K
+        ddtheta_d = x.ddq_d + ddtau / K
+        u_pd = KP * (theta_d - x.theta) + KD * (dtheta_d - x.thetadot)    # (P2), the PD part
+        u_ff = J * ddtheta_d + K * (theta_d - x.q_d)                      # (P2), J theta_d'' + K (theta_d - q_d)
+    sig = dict(e=e, theta_d=theta_d, q_bar=q_bar, u_pd=u_pd, u_ff=u_ff)
+    return u_pd + u_ff, np.concatenate([v3, v4]), sig
+
+
+def reference_filter_initial(spec, plant, x, model):
+    """z3(0) = q_d''(0), z4(0) = 0: the reference filter at rest, (P3)."""
+    return np.concatenate([np.asarray(x.ddq_d, float), np.zeros(plant.n)])
+
+
 LAW = register(Law(
     name="pd-gravity", title="PD+G", spec=PDGravity, kernel=pd_gravity_kernel, writes_trig=True, state_size=state_size,
     packed_size=packed_size, signals=SIGNALS, initial_state=bl.reference_filter_initial_state, full_state=True,
     state_blocks=(("z3", lambda n, n_par: n), ("z4", lambda n, n_par: n)), freeze=lambda spec: spec,
     conditions=None, filter_rates=bl.reference_filter_rates(2), code=bl.baseline_code,
     tuning_space={"controller.gains.KP_motor": (10.0, 1e5), "controller.gains.KD_motor": (0.1, 1000.0)},
+    reference=Reference(pd_gravity_reference, reference_filter_initial, variants=(
+        {"mode": "regulation"}, {"mode": "regulation", "compensation": "online", "iterations": 4},
+        {"reference_derivatives": "neglect"}), rtol=JET_RTOL),
     description="motor-side PD with gravity compensation (constant or on-line), regulation or tracking",
     references="Tomei (1991) IEEE TAC 36(10); De Luca, Siciliano, Zollo (2005) Automatica 41; docs/controllers.md"))

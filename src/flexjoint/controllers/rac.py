@@ -20,7 +20,7 @@ from .._linalg import sign
 from ..filters.differential import filter_derivative, filter_initial_state, filter_output
 from . import adaptive as ad
 from .adaptive import H0DOT, H0DOT_FILTER, REGRESSORS, AdaptiveSpec, _choice, _vec, law_layout_dims
-from .registry import Law, register
+from .registry import Law, Reference, register
 
 
 @dataclass(frozen=True)
@@ -140,6 +140,54 @@ def rac_initial_state(lp, xc, w, wl):
         py(filter_initial_state)(n, ll.init2, lp, ll.B2, sig, 2 * n, xc, n)     # on h0(0)
 
 
+def rac_reference(spec, plant, xc, x, model):
+    """Eqs. (66)-(69) in plain numpy (registry.Reference), with the measured q' and theta'."""
+    g = ad.reference_parameters(spec, plant)
+    n, n_par = plant.n, plant.rigid.n_par
+    y1, y2, P_hat, d_hat = ad.reference_blocks(xc, n, n_par)
+    Lam, J, K = g["Lam"], g["J"], g["K"]
+    q, qdot = x.q, x.qdot
+    e = x.q_d - q
+    de = x.dq_d - qdot                                                  # the measured e'
+    Z = K * (x.theta - q)                                               # eq. (3)
+    qr_d = x.dq_d + Lam * e                                             # eq. (28)
+    qr_dd = x.ddq_d + Lam * de                                          # eq. (29)
+    s = de + Lam * e                                                    # eq. (30)
+    f = np.array([1.0, np.linalg.norm(e), np.linalg.norm(de)])          # eq. (23)
+    ns = np.linalg.norm(s)
+    Phi = d_hat @ f * np.sign(s)                                        # eq. (67)
+    M_hat = model.M(q, P_hat)
+    G_hat = model.G(q, P_hat)
+    u_s = (M_hat + np.diag(J)) @ qr_dd + model.Cv(q, qdot, qr_d, P_hat) + G_hat + g["Ks"] * s + Phi  # (66), M_hat + J
+    h0 = ad.reference_h0(M_hat, J, u_s, model.Cv(q, qdot, qdot, P_hat) + G_hat)   # eq. (13), mu = 0
+    eta = h0 - Z                                                        # eq. (14)
+    dZ = K * (x.thetadot - qdot)                                        # Z'
+    dy2 = np.zeros(n)
+    if g["h0dot"] == H0DOT_FILTER:
+        deta = y2 + g["B2"] * h0 - dZ                                   # eta' = h0' - Z', h0' by (19)-(21)
+        dy2 = -g["A2"] * y2 - g["A2"] * g["B2"] * h0                    # eq. (20) on h0
+    else:
+        deta = -dZ                                                      # h0' = 0
+    u_f = g["KP"] * eta + g["KD"] * deta                                # eq. (69)
+    u = u_s + u_f
+    alpha = qr_dd + g["lam_c"] * s if g["regressor"] == ad.REGRESSOR_IMPROVED else qr_dd
+    Y = model.Y(q, qdot, qr_d, alpha)
+    dP = Y.T @ s / g["Gamma"]                                           # eq. (68)
+    dd = (f * ns * ns - g["a"] * d_hat) / g["Gamma_d"]                  # eq. (68)
+    sig = dict(s=s, eta=eta, h0=h0, u_s=u_s, u_f=u_f, v1=de, v2=deta, e=e, Z=Z, Phi=Phi)
+    return u, np.concatenate([np.zeros(n), dy2, dP, dd]), sig
+
+
+def rac_reference_initial_state(spec, plant, x, model):
+    """P_hat(0), d_hat(0); y1 = 0 (unused); y2(0) = -B2 h0(0) with h0dot = 'filter' (bumpless), else 0."""
+    g = ad.reference_parameters(spec, plant)
+    n = plant.n
+    xc = np.concatenate([np.zeros(2 * n), g["P_hat0"], g["d_hat0"]])
+    if g["h0dot"] == H0DOT_FILTER:
+        xc[n:2 * n] = -g["B2"] * rac_reference(spec, plant, xc, x, model)[2]["h0"]
+    return xc
+
+
 def _rac_rates(lp):
     """Only y2 is a filter state, and only with h0dot = 'filter' (rate h0_filter)."""
     r = ad.filter_rates(lp)
@@ -160,5 +208,7 @@ LAW = register(Law(
     packed_size=ad.packed_size, signals=ad.SIGNALS, initial_state=rac_initial_state, full_state=True,
     state_blocks=ad.STATE_BLOCKS, freeze=ad.freeze, conditions=_conditions,
     tuning_space=dict(ad.TUNING_SPACE), filter_rates=_rac_rates, code=ad.law_code,
+    reference=Reference(rac_reference, rac_reference_initial_state, variants=(
+        {"h0dot": "filter"}, {"regressor": "improved"})),
     description="the paper's full-state robust adaptive baseline",
     references="eqs. (66)-(69) of the paper; docs/fidelity.md"))

@@ -25,7 +25,7 @@ from ..models.rigid import rigid_M
 from . import adaptive as ad
 from .adaptive import (FAST_CONSTANT, FAST_GAINS, READING_PAPER, READINGS, REGRESSOR_IMPROVED, REGRESSORS,
                        AdaptiveSpec, _choice, _vec, law_layout_dims)
-from .registry import Law, register
+from .registry import Law, Reference, register
 
 
 @dataclass(frozen=True)
@@ -197,6 +197,67 @@ def raoftc_initial_state(lp, xc, w, wl):
     py(filter_initial_state)(n, ll.init2, lp, ll.B2, sig, n, xc, n)                # on eta(0)
 
 
+def raoftc_reference(spec, plant, xc, x, model):
+    """Eqs. (33)-(41) in plain numpy (registry.Reference): u, d xc/dt and the signals at the state xc and the
+    point x (measured q, theta; q_d, q_d', q_d''), with the rigid model in numpy (``model``)."""
+    g = ad.reference_parameters(spec, plant)
+    n, n_par = plant.n, plant.rigid.n_par
+    y1, y2, P_hat, d_hat = ad.reference_blocks(xc, n, n_par)
+    Lam, J, K = g["Lam"], g["J"], g["K"]
+    q = x.q
+    e = x.q_d - q                                                       # tracking error
+    Z = K * (x.theta - q)                                               # eq. (3)
+    v1 = y1 + g["B1"] * e                                               # eqs. (21), (38): v1 ~ e'
+    qdot_hat = x.dq_d - v1                                              # q' = q_d' - e'
+    qr_d = x.dq_d + Lam * e                                             # eq. (28)
+    qr_dd = x.ddq_d + Lam * v1                                          # eq. (29)
+    s = v1 + Lam * e                                                    # eq. (30)
+    f = np.array([1.0, np.linalg.norm(e), np.linalg.norm(v1)])          # eq. (23)
+    ns = np.linalg.norm(s)
+    l1 = g["l1"]
+    Phi = d_hat @ f * (np.sign(s) if ns > l1 else s)                    # eqs. (34), (35): m1, M1 cancel
+    M_hat = model.M(q, P_hat)
+    MJ = M_hat + np.diag(J)
+    C_qr = model.Cv(q, qdot_hat, qr_d, P_hat)
+    G_hat = model.G(q, P_hat)
+    lam_c = g["lam_c"]
+    alpha = qr_dd + lam_c * s
+    M_K = model.M(q) if g["reading"] == ad.READING_PAPER else M_hat    # TRUE M in K (paper) or M_hat
+    Kc = lam_c * (M_K + np.diag(J)) - np.diag(g["Ks"])                  # K of eq. (33)
+    u_s = MJ @ alpha - Kc @ s + C_qr + G_hat + Phi                      # eq. (33)
+    h0 = ad.reference_h0(M_hat, J, u_s, model.Cv(q, qdot_hat, qdot_hat, P_hat) + G_hat)   # eq. (13), mu = 0
+    eta = h0 - Z                                                        # eq. (14)
+    v2 = y2 + g["B2"] * eta                                             # eqs. (21), (41): v2 ~ eta'
+    if g["fast_gains"] == ad.FAST_CONSTANT:
+        u_f = g["KP"] * eta + g["KD"] * v2                              # eq. (40), section-6 gains
+    else:
+        Jmu = J / K                                                     # J mu, mu_i = 1 / K_i
+        u_f = Jmu * g["kp"] * eta - eta - J * np.linalg.solve(M_hat, eta) + Jmu * g["kv"] * v2   # eq. (40)
+    u = u_s + u_f                                                       # eqs. (12), (16)
+    dy1 = -g["A1"] * y1 - g["A1"] * g["B1"] * e                         # eq. (20) for (38)
+    dy2 = -g["A2"] * y2 - g["A2"] * g["B2"] * eta                       # eq. (20) for (41)
+    Y = model.Y(q, qdot_hat, qr_d, alpha if g["regressor"] == ad.REGRESSOR_IMPROVED else qr_dd)   # (31)
+    if g["reading"] == ad.READING_PAPER:
+        dP = Y.T @ s / g["Gamma"] + (np.asarray(plant.rigid.P, float) - P_hat)          # (36) as printed
+    else:
+        dP = (Y.T @ s - g["sigma"] * (P_hat - g["P_hat0"])) / g["Gamma"]                # (36) implementable
+    dd = ((f * ns if ns > l1 else f * ns * ns) - g["a"] * d_hat) / g["Gamma_d"]          # (37)
+    sig = dict(s=s, eta=eta, h0=h0, u_s=u_s, u_f=u_f, v1=v1, v2=v2, e=e, Z=Z, Phi=Phi)
+    return u, np.concatenate([dy1, dy2, dP, dd]), sig
+
+
+def raoftc_reference_initial_state(spec, plant, x, model):
+    """y1(0) from e(0), P_hat(0), d_hat(0), then y2(0) from eta(0): the filter starts of docs/fidelity.md (F9)."""
+    g = ad.reference_parameters(spec, plant)
+    n, n_par = plant.n, plant.rigid.n_par
+    bumpless = spec.filter_init == "bumpless"                         # y(0) = -B xbar(0): v(0) = 0; else 0
+    e = x.q_d - x.q
+    xc = np.concatenate([-g["B1"] * e if bumpless else np.zeros(n), np.zeros(n), g["P_hat0"], g["d_hat0"]])
+    eta = raoftc_reference(spec, plant, xc, x, model)[2]["eta"]
+    xc[n:2 * n] = -g["B2"] * eta if bumpless else 0.0
+    return xc
+
+
 def _conditions(plant, spec, q0):
     from ..stability.conditions import raoftc_conditions
     return raoftc_conditions(plant, spec, q0)
@@ -209,5 +270,8 @@ LAW = register(Law(
     tuning_space={**{k: v for k, v in list(ad.TUNING_SPACE.items())[:4]},
                   "controller.gains.A1|controller.gains.B1|controller.gains.A2|controller.gains.B2": (50.0, 5000.0),
                   **{k: v for k, v in list(ad.TUNING_SPACE.items())[4:]}}, filter_rates=ad.filter_rates, code=ad.law_code,
+    reference=Reference(raoftc_reference, raoftc_reference_initial_state, variants=(
+        {"reading": "paper"}, {"regressor": "standard", "sigma": 0.5}, {"filter_init": "zero"},
+        {"fast_gains": "computed", "kp": 300.0, "kv": 30.0})),
     description="the paper's robust adaptive output-feedback tracking controller, positions only",
     references="eqs. (33)-(41) of the paper; docs/fidelity.md"))

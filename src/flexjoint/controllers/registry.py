@@ -16,6 +16,14 @@ int: numba resolves the call at compile time, so a run compiles only the law it 
 The id is a hash of the law's name (stable across edits: numba's cache checks what each
 compiled function was built from, flexjoint/_cache.py); ``version`` hashes the law's module
 source, for results that must be recomputed when the law changes (``flexjoint compare``).
+
+A law from outside the package (a plug-in: an installed package's entry point in the group
+``flexjoint.controllers``, a module named by ``--plugin`` or by $FLEXJOINT_PLUGINS) registers
+itself the same way when its module is imported; controllers/plugins.py imports them, on the
+first question to this registry that may need them (:func:`names`, :func:`get`, a lookup
+that misses), so that the Python API and every command know them (docs/extending.md,
+'Plug-ins').  ``Law.reference`` is the law's equations in plain numpy: the oracle of the
+conformance checker (flexjoint/conformance).
 """
 from __future__ import annotations
 
@@ -30,6 +38,27 @@ from numba.core.errors import TypingError
 from numba.extending import overload
 
 from .._jit import njit
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A law's own equations in plain numpy, separate from its kernel: the oracle of the conformance checker
+    (flexjoint/conformance, docs/extending.md, 'The reference').
+
+    ``derivative(spec, plant, xc, x, model) -> (u, dxc, signals)`` and ``initial_state(spec, plant, x, model)
+    -> xc``: ``spec`` the law's parameters, ``plant`` the nominal plant it is packed for, ``xc`` the controller
+    state, ``x`` the measurement and the reference (conformance.Point: q, theta, qdot, thetadot (None for an
+    output-feedback law), q_d, dq_d, ddq_d), ``model`` the rigid model in numpy (conformance.RigidReference:
+    M, C, Cv, G, Y, inverse_dynamics, jet at any parameter vector).  ``signals``: {name: n values}.
+    ``variants``: keyword sets of the spec that the checker runs besides the defaults (the law's options).
+    ``rtol``: how closely the kernel must agree (relative); 1e-10 unless the kernel itself is not exact to
+    rounding (the baselines' numerical jet on n-DOF trees, controllers/_baseline.py: 1e-9).
+    """
+
+    derivative: Callable
+    initial_state: Callable
+    variants: tuple = ()
+    rtol: float = 1e-10
 
 
 @dataclass(frozen=True)
@@ -58,6 +87,7 @@ class Law:
                                   # input that is not a feedback law (controllers/open_loop.py), reached by get()
     on_grid: Callable | None = None   # (spec, stage times, sampled) -> spec for one run of simulate(): a law whose
                                       # parameters depend on the run's time grid (a tabulated u(t)), or None
+    reference: Reference | None = None   # the law's equations in plain numpy (the conformance checker's oracle)
     description: str = ""
     references: str = ""
     id: int = field(default=0)
@@ -112,8 +142,28 @@ def register(law: Law) -> Law:
     return law
 
 
+def unregister(name: str) -> None:
+    """Take the law registered as ``name`` out of the registry (a test's own law; a plug-in that failed its
+    checks, controllers/plugins.py).  Compiled engines that ran it keep their code."""
+    law = _BY_NAME.pop(name, None)
+    if law is not None:
+        _BY_ID.pop(law.id, None)
+
+
+_PLUGINS = {"loaded": False}
+
+
+def _plugins() -> None:
+    """Import the plug-ins (entry points, $FLEXJOINT_PLUGINS) once, on the first question that may need them."""
+    if not _PLUGINS["loaded"]:
+        _PLUGINS["loaded"] = True
+        from .plugins import load_plugins
+        load_plugins()
+
+
 def names() -> list[str]:
     """The registered controllers' names, in registration order (the listed ones: not the open-loop input)."""
+    _plugins()
     return [k for k, law in _BY_NAME.items() if law.listed]
 
 
@@ -121,11 +171,15 @@ def get(name: str) -> Law:
     """The law registered as ``name``; one-line ValueError naming the choices otherwise."""
     key = str(name).strip().lower()
     if key not in _BY_NAME:
+        _plugins()
+    if key not in _BY_NAME:
         raise ValueError(f"controller: unknown controller {name!r}; choose one of {', '.join(names())}")
     return _BY_NAME[key]
 
 
 def by_id(law_id) -> Law:
+    if int(law_id) not in _BY_ID:
+        _plugins()
     return _BY_ID[int(law_id)]
 
 
@@ -139,7 +193,10 @@ def law_id(name: str) -> int:
 
 def law_of(lp) -> Law:
     """The law of a packed parameter array (its id is lp[0])."""
-    return _BY_ID[int(lp[0])]
+    try:
+        return _BY_ID[int(lp[0])]
+    except KeyError:
+        return by_id(lp[0])
 
 
 def law_of_spec(spec) -> Law:

@@ -28,13 +28,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 from numba.extending import register_jitable
 
 from .._jit import njit
 from .._layout import work_layout
 from ..models.rigid import rigid_Cv, rigid_G, rigid_M, rigid_trig
 from . import _baseline as bl
-from .registry import Law, register
+from .registry import Law, Reference, register
 
 N_GAINS = 3          # KP_slow, KD_slow, Kv_fast
 SIGNALS = ("e", "u_s", "u_f")
@@ -108,6 +109,22 @@ def spong_composite_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind
         w[wl.u + i * S] = sig[S_us + i * S] + sig[S_uf + i * S]                       # (S3)
 
 
+def spong_composite_reference(spec, plant, xc, x, model):
+    """(S1)-(S3) in plain numpy (registry.Reference)."""
+    KP, KD, Kv = (np.asarray(g, float) for g in spec._gains(plant.n))
+    J, K = np.asarray(plant.J, float), np.asarray(plant.K, float)
+    e = x.q_d - x.q
+    a = x.ddq_d + KD * (x.dq_d - x.qdot) + KP * e                                          # (S1)
+    u_s = (model.M(x.q) + np.diag(J)) @ a + model.Cv(x.q, x.qdot, x.qdot) + model.G(x.q)   # (S1)
+    u_f = -Kv * np.sqrt(K) * (x.thetadot - x.qdot)                                          # (S2)
+    return u_s + u_f, np.zeros(0), dict(e=e, u_s=u_s, u_f=u_f)                            # (S3)
+
+
+def no_state(spec, plant, x, model):
+    """No controller state."""
+    return np.zeros(0)
+
+
 LAW = register(Law(
     name="spong-composite", title="Composite", spec=SpongComposite, kernel=spong_composite_kernel,
     state_size=state_size, packed_size=packed_size, signals=SIGNALS, initial_state=bl.no_initial_state,
@@ -116,5 +133,6 @@ LAW = register(Law(
     code=bl.baseline_code,
     tuning_space={"controller.gains.KP_slow": (10.0, 1e5), "controller.gains.KD_slow": (1.0, 1000.0),
                   "controller.gains.Kv_fast": (0.01, 10.0)},
+    reference=Reference(spong_composite_reference, no_state),
     description="Spong's composite control: rigid computed torque on M + J plus fast damping of theta' - q'",
     references="Spong, Khorasani, Kokotovic (1987) IEEE J. Robotics and Automation 3(4); docs/controllers.md"))
