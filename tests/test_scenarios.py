@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 
+from flexjoint.controllers.registry import names
 from flexjoint.scenarios.schema import ScenarioError, build, load, packaged, packaged_data, set_path
 from flexjoint.simulation import Quintic, SampledReference
 
@@ -36,7 +37,7 @@ def test_paper_toml_is_the_section6_setup():
     ("plant.stiffness", -5.0, "plant.stiffness: must be positive and finite"),
     ("plant.stiffness", "stiff", "plant.stiffness: must be a number or a list of numbers, got 'stiff'"),
     ("reference.kind", "square", "reference.kind: must be one of 'sines', 'quintic', 'csv', got 'square'"),
-    ("controller.kind", "pid", "controller.kind: must be one of ra-oftc, rac, pd-gravity, spong-composite, feedback-linearisation, got 'pid'"),
+    ("controller.kind", "pid", f"controller.kind: must be one of {', '.join(names())}, got 'pid'"),
     ("controller.gains.A1", 0.0, "controller.gains.A1: must be positive definite, got [0, 0]"),
     ("initial.q", [0, 0, 0], "initial.q: needs 1 or 2 entries, got [0, 0, 0]"),
     ("simulation.dt", -1.0, "simulation.dt: must be in (0, T = 3] s, got -1"),
