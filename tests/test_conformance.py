@@ -249,3 +249,11 @@ def test_toy_law_runs_through_every_check(toy_law):
     np.testing.assert_allclose(r.u, r.signals["u_p"] + r.signals["u_d"], rtol=1e-15, atol=0)
     with pytest.raises(ValueError, match=r"^controller\.gains\.Kp: "):
         ToyPD(Kp=math.nan).kernel(TWO.plant)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The pytest entry that a plug-in's own tests use (here on a packaged law, whose compilations the suite has)
+# ---------------------------------------------------------------------------------------------------------
+@conformance.parametrize("spong-composite", robots=["two-link", "three-link"], checks=["reference", "registry"])
+def test_the_pytest_entry_of_a_plugins_tests(robot, check):
+    conformance.run_case("spong-composite", robot, check)

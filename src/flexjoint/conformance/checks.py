@@ -483,7 +483,10 @@ def check_registry(name, case):
     """The registry's view of the law: lookups, rates, state blocks, freeze, tuning space, settings."""
     from ..scenarios.schema import build, packaged_data, set_path
     from ..studies.sweep import _for_controller
+    from ..controllers.plugins import check_law
     law = registry.get(name)
+    problem = check_law(law)
+    require(not problem, f"the law's registration: {problem}")
     require(law.name == name and registry.get(name.upper()) is law, "registry.get is not case-insensitive")
     spec = case.spec_of(name)
     lp = spec.kernel(case.plant)

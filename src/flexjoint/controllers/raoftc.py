@@ -236,7 +236,7 @@ def raoftc_reference(spec, plant, xc, x, model):
     u = u_s + u_f                                                       # eqs. (12), (16)
     dy1 = -g["A1"] * y1 - g["A1"] * g["B1"] * e                         # eq. (20) for (38)
     dy2 = -g["A2"] * y2 - g["A2"] * g["B2"] * eta                       # eq. (20) for (41)
-    Y = model.Y(q, qdot_hat, qr_d, alpha if g["regressor"] == ad.REGRESSOR_IMPROVED else qr_dd)   # (31)
+    Y = model.Y(q, qdot_hat, qr_d, alpha if g["regressor"] == REGRESSOR_IMPROVED else qr_dd)   # (31)
     if g["reading"] == ad.READING_PAPER:
         dP = Y.T @ s / g["Gamma"] + (np.asarray(plant.rigid.P, float) - P_hat)          # (36) as printed
     else:

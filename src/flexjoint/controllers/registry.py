@@ -173,7 +173,8 @@ def get(name: str) -> Law:
     if key not in _BY_NAME:
         _plugins()
     if key not in _BY_NAME:
-        raise ValueError(f"controller: unknown controller {name!r}; choose one of {', '.join(names())}")
+        raise ValueError(f"controller: unknown controller {name!r}; choose one of {', '.join(names())} (a law of "
+                         "your own: --plugin MODULE, docs/extending.md, 'Plug-ins')")
     return _BY_NAME[key]
 
 
