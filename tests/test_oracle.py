@@ -1,5 +1,7 @@
-"""The conformance checker's oracle (conformance/oracle.py): seven bugs planted in docs/extending.md's worked
-example (the motor PD), each caught with a message that names what differs.
+"""The conformance checker's oracle (conformance/oracle.py): bugs planted in docs/extending.md's worked example
+(the motor PD), each caught with a message that names what differs: the seven a contributor planted (a sign
+flip of the K_D term, a torque written to the wrong joint, a stride error, an output-feedback law reading
+theta', a wrong sign of the gravity term, z(0) = 0, two signals swapped) and a wrong sign of z'.
 
 Before the oracle, the engine checks caught four of them only because the loop diverged or the lanes
 disagreed (`assert np.False_`), and passed the other three (the sign of the gravity term, z(0) = 0, two
@@ -34,6 +36,7 @@ BUGS = {
     "gravity-sign": ("- lp[KD + i * S] * sig[v + i * S] + G_i)", "- lp[KD + i * S] * sig[v + i * S] - G_i)",
                      "sample 0: u[1]: kernel "),
     "z0": ("xc[:n] = w[wl.meas + n:wl.meas + 2 * n]", "xc[:n] = 0.0", "sample 0: initial state z[1]: kernel 0, "),
+    "dz": ("dxc[dz + i * S] = sig[v + i * S]", "dxc[dz + i * S] = -sig[v + i * S]", "sample 0: dxc.z[1]: kernel "),
     "swapped": ("th_d = l + so * S                # the signals: theta_d, then v\n    v = th_d + n * S",
                 "v = l + so * S\n    th_d = v + n * S", "sample 0: signal theta_d[1]: kernel"),
 }
