@@ -107,7 +107,7 @@ def test_a_wrong_filter_rate_and_a_missing_reference_are_named(planted):
         object.__setattr__(law, "reference", None)
         assert conformance.Oracle(law.name, case).run() == [
             "motor-pd-ok on two-link: the law has no reference (Law.reference: its equations in plain numpy, "
-            "docs/extending.md, 'The reference')"]
+            "docs/extending.md, 'Its reference')"]
     finally:
         registry.unregister(law.name)
         importlib.reload(sys.modules["planted_motor_pd_ok"])

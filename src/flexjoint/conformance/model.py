@@ -1,4 +1,4 @@
-"""The rigid model in plain numpy, for the laws' references (docs/extending.md, 'The reference').
+"""The rigid model in plain numpy, for the laws' references (docs/extending.md, 'Its reference').
 
 Independent of the compiled rigid-body kernels (models/rigid.py, models/ndof.py): the two-link arm of
 section 6 in its closed form, every robot read from a URDF or MJCF through Pinocchio's joint-torque

@@ -219,7 +219,7 @@ class Oracle:
         law = self.law
         if law.reference is None:
             return [f"{self.where}: the law has no reference (Law.reference: its equations in plain numpy, "
-                    "docs/extending.md, 'The reference')"]
+                    "docs/extending.md, 'Its reference')"]
         problems = []
         model = RigidReference(self.case.plant.rigid)
         for variant in self.variants():

@@ -43,7 +43,7 @@ from .._jit import njit
 @dataclass(frozen=True)
 class Reference:
     """A law's own equations in plain numpy, separate from its kernel: the oracle of the conformance checker
-    (flexjoint/conformance, docs/extending.md, 'The reference').
+    (flexjoint/conformance, docs/extending.md, 'Its reference').
 
     ``derivative(spec, plant, xc, x, model) -> (u, dxc, signals)`` and ``initial_state(spec, plant, x, model)
     -> xc``: ``spec`` the law's parameters, ``plant`` the nominal plant it is packed for, ``xc`` the controller
