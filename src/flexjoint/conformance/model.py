@@ -80,9 +80,9 @@ class RigidReference:
         return Y[:, self.columns] if self.kind == NDOF_BASE else Y
 
     def _two_link(self, q, qd, beta, alpha, P):
-        """M(q) alpha + C(q, q') beta + G(q) of section 6, closed form (docs/fidelity.md, 'Plant and section-6
-        model'): M = [[p1 + p2 + 2 p3 c2, p2 + p3 c2], [p2 + p3 c2, p2]], C = p3 s2 [[-q2', -(q1' + q2')], [q1', 0]],
-        G = g (p4 c1 + p5 c12, p5 c12)."""
+        """M(q) alpha + C(q, q') beta + G(q) of section 6 in closed form, as docs/fidelity.md,
+        'Plant and section-6 model', reads it: M = [[p1 + p2 + 2 p3 c2, p2 + p3 c2], [p2 + p3 c2, p2]],
+        C = p3 s2 [[-q2', -(q1' + q2')], [q1', 0]], G = g (p4 c1 + p5 c12, p5 c12)."""
         p1, p2, p3, p4, p5 = P
         c1, c2, s2, c12 = np.cos(q[0]), np.cos(q[1]), np.sin(q[1]), np.cos(q[0] + q[1])
         M = np.array([[p1 + p2 + 2 * p3 * c2, p2 + p3 * c2], [p2 + p3 * c2, p2]])
