@@ -61,19 +61,20 @@ def cli(args, path=(), env=None, cwd=None):
 
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory):
-    """The worked example as the package ``motor_pd_plugin`` 1.0, installed into a folder of its own as pip
-    installs a wheel there (``pip install --target``): the package, and its .dist-info with the METADATA and
-    the entry point that declares the law.  (Written here rather than by pip: CI has no setuptools or wheel
-    to build with, and nothing is downloaded.)"""
+    """The worked example as the distribution ``motor-pd-plugin`` 1.0 (its one module ``motor_pd``), installed into
+    a folder of its own as pip installs a wheel there (``pip install --target``): the module, and its .dist-info
+    with the METADATA and the entry point that declares the law.  (Written here rather than by pip: CI has no
+    setuptools or wheel to build with, and nothing is downloaded.)  The module is named as in
+    tests/test_extending.py, so that the engines compiled for the law there serve here (the compile cache keys
+    them on the module's name and the definitions' fingerprints, not on the folder)."""
     site = tmp_path_factory.mktemp("site")
-    (site / "motor_pd_plugin").mkdir()
-    (site / "motor_pd_plugin" / "__init__.py").write_text(worked_example())
+    (site / "motor_pd.py").write_text(worked_example())
     dist = site / "motor_pd_plugin-1.0.dist-info"
     dist.mkdir()
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: motor-pd-plugin\nVersion: 1.0\n")
-    (dist / "entry_points.txt").write_text('[flexjoint.controllers]\nmotor-pd = motor_pd_plugin\n')
-    (dist / "top_level.txt").write_text("motor_pd_plugin\n")
-    (dist / "RECORD").write_text("motor_pd_plugin/__init__.py,,\nmotor_pd_plugin-1.0.dist-info/METADATA,,\n"
+    (dist / "entry_points.txt").write_text("[flexjoint.controllers]\nmotor-pd = motor_pd\n")
+    (dist / "top_level.txt").write_text("motor_pd\n")
+    (dist / "RECORD").write_text("motor_pd.py,,\nmotor_pd_plugin-1.0.dist-info/METADATA,,\n"
                                  "motor_pd_plugin-1.0.dist-info/entry_points.txt,,\n")
     return site
 
@@ -104,16 +105,16 @@ def test_plugin_by_flag_and_by_environment(tmp_path):
     a .py file works as well."""
     mod = tmp_path / "mods"
     mod.mkdir()
-    (mod / "my_motor_pd.py").write_text(worked_example())
+    (mod / "motor_pd.py").write_text(worked_example())
     sc = tmp_path / "mpd.toml"
     sc.write_text(SCENARIO)
     p = cli(["run", str(sc), "--out", str(tmp_path / "a")], [mod])
     assert p.returncode == 2 and "controller.kind: must be one of" in p.stderr and not (tmp_path / "a").exists()
-    p = cli(["run", str(sc), "--out", str(tmp_path / "b"), "--plugin", "my_motor_pd"], [mod])
+    p = cli(["run", str(sc), "--out", str(tmp_path / "b"), "--plugin", "motor_pd"], [mod])
     assert p.returncode == 0, p.stderr
-    p = cli(["run", str(sc), "--out", str(tmp_path / "c")], [mod], env={"FLEXJOINT_PLUGINS": "my_motor_pd"})
+    p = cli(["run", str(sc), "--out", str(tmp_path / "c")], [mod], env={"FLEXJOINT_PLUGINS": "motor_pd"})
     assert p.returncode == 0, p.stderr
-    p = cli(["conform", "motor-pd", "--plugin", str(mod / "my_motor_pd.py"), "--robot", "two-link", "--check",
+    p = cli(["conform", "motor-pd", "--plugin", str(mod / "motor_pd.py"), "--robot", "two-link", "--check",
              "disable-jit"])
     assert p.returncode == 0 and "result: conforms" in p.stdout, p.stdout + p.stderr    # the subprocess has it too
 
