@@ -24,8 +24,8 @@ from flexjoint.metrics import rms
 from flexjoint.simulation import DivergenceError
 from flexjoint.simulation.sampled import Sampled, Sensors
 
-SPECS = {"RA-OFTC (paper)": RAOFTC(reading="paper"), "RA-OFTC (implementable)": RAOFTC(reading="implementable"),
-         "RAC": RAC()}
+SPECS = {"RA-OFTC (paper)": RAOFTC.section6(reading="paper"), "RA-OFTC (implementable)": RAOFTC.section6(reading="implementable"),
+         "RAC": RAC.section6()}
 
 
 def sampled_rms(plant, spec, ref, dist, T, dt, every, method):

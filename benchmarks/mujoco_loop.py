@@ -36,14 +36,26 @@ HERE = Path(__file__).resolve().parent
 BEGIN = "<!-- mujoco benchmark: begin (benchmarks/mujoco_loop.py --report writes this section) -->"
 END = "<!-- mujoco benchmark: end -->"
 ROBOTS = {"two-link": "paper", "three-link": "three-link-tracking", "panda": "panda-flexible"}
+#: the gains these figures were measured with (docs/fidelity.md, section 6): RA-OFTC with section 6's gains but
+#: K_s = 20 on the URDF arms, the composite law with its textbook gains (docs/controllers.md), written out
+MEASURED_GAINS = {"ra-oftc": dict(Lambda=20.0, Ks=20.0, Gamma=1000.0, Gamma_d=20.0, KP=1.0, KD=0.01, A1=1000.0,
+                                  B1=1000.0, A2=1000.0, B2=1000.0),
+                  "spong-composite": dict(KP_slow=400.0, KD_slow=40.0, Kv_fast=0.45)}
+
+
+def _pinned(d, law):
+    """Scenario data ``d`` run by ``law`` with the gains the figures were measured with (MEASURED_GAINS); the
+    paper scenario's RA-OFTC keeps its own (section 6's)."""
+    from flexjoint.scenarios.schema import set_path
+    if law == "ra-oftc" and d["plant"].get("robot", "two-link") == "two-link":
+        return d
+    return set_path(d, "controller", {"kind": law, "gains": dict(MEASURED_GAINS.get(law, {}))})
 
 
 def _scenario(name, law=None, T=None, record_every=None, J=None, K=None):
     from flexjoint.scenarios.schema import build, packaged_data, set_path
     d = packaged_data(ROBOTS[name])
-    if law is not None and law != d["controller"]["kind"]:
-        d = set_path(d, "controller.kind", law)
-        d["controller"].pop("gains", None)
+    d = _pinned(d, law or d["controller"]["kind"])
     for key, v in (("simulation.T", T), ("simulation.record_every", record_every), ("plant.J", J),
                    ("plant.stiffness", K)):
         if v is not None:
@@ -66,9 +78,7 @@ def _ur5_scenario(law, T):
     for key, v in (("initial.q", UR5_Q0), ("reference.offset", [v - 0.2 for v in UR5_Q0]), ("plant.J", UR5_J),
                    ("plant.stiffness", UR5_K), ("simulation.T", T), ("simulation.record_every", 1)):
         d = set_path(d, key, v)
-    if law != "ra-oftc":
-        d = set_path(d, "controller", {"kind": law})
-    return build(d)
+    return build(_pinned(d, law))
 
 
 def _median(fn, repeat):

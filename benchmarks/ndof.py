@@ -113,7 +113,7 @@ def robot_scenario(robot="panda", Ks=None):
     model = pinocchio_model(path, locked, 9.81)
     plant = FlexibleJointPlant(arm.rigid_model(J, base=False), K=K)
     ref = SumOfSines([[0.2]] * n, [[1.0]] * n, [[0.0]] * n, tuple(q0))
-    spec = RAOFTC(Ks=PANDA_KS if Ks is None else Ks)
+    spec = RAOFTC.section6(Ks=PANDA_KS if Ks is None else Ks)
     return model, plant, spec, ref, Disturbance(n=n), plant.rest_state(q0)
 
 
@@ -467,7 +467,7 @@ COLD_SNIPPET = (
     "ref = SumOfSines([[0.2]] * n, [[1.0]] * n, [[0.0]] * n, q0)\n"
     "x0 = plant.rest_state(q0)\n"
     "t2 = time.perf_counter()\n"
-    "spec = RAOFTC(Ks={Ks!r})\n"
+    "spec = RAOFTC.section6(Ks={Ks!r})\n"
     "initial_controller_state(plant.kernel(), spec.kernel(plant), ref.kernel(), x0)\n"
     "t3 = time.perf_counter()\n"
     "r = simulate(plant, spec, ref, Disturbance(n=n), T=0.1, dt=1e-4, x0=x0)\n"

@@ -73,7 +73,7 @@ def rhs_cost_ns(sc):
     from flexjoint._jit import call_with_dims
     from flexjoint.simulation.engine import closed_loop_kernel, initial_controller_state
     plant, ref = sc.plant(), sc.reference()
-    pp, lp, rp = plant.kernel(), RAOFTC().kernel(plant), ref.kernel()
+    pp, lp, rp = plant.kernel(), RAOFTC.section6().kernel(plant), ref.kernel()
     wl = work_layout(0, 2, 5, 1)
     w = np.zeros(wl.size)
     xp = plant.rest_state(np.zeros(2))
@@ -163,7 +163,7 @@ def rk4_step_ns(sc):
     from flexjoint.simulation.engine import (allocate_outputs, initial_controller_state, law_dims, n_records,
                                              rk4_core, time_grid, work_size)
     plant, ref, dist = sc.plant(), sc.reference(), sc.disturbance()
-    pp, lp, rp = plant.kernel(), RAOFTC().kernel(plant), ref.kernel()
+    pp, lp, rp = plant.kernel(), RAOFTC.section6().kernel(plant), ref.kernel()
     xp = plant.rest_state(np.zeros(2))
     x0 = np.concatenate([xp, initial_controller_state(pp, lp, rp, xp)])
     bounds, steps = time_grid(3.0, 5e-4, dist.edges(3.0))
@@ -189,7 +189,7 @@ def controller_step_us(sc, calls=20000):
 
     from flexjoint import Controller
     plant, ref = sc.plant(), sc.reference()
-    ctrl = Controller(RAOFTC(), plant, ref)
+    ctrl = Controller(RAOFTC.section6(), plant, ref)
     x = plant.rest_state(np.zeros(2))
     q, th = x[:2].copy(), x[2:4].copy()
     ctrl.reset(0.0, q, th)
@@ -220,7 +220,7 @@ def batch_runs(n_runs, seed=0):
     for i in range(n_runs):
         k = float(rng.choice([5e3, 1e4, 3e4]))
         plant = FlexibleJointPlant(two_link(P=P * rng.uniform(0.8, 1.2, 5)), K=k)
-        ctrl = RAOFTC(Ks=float(rng.uniform(60, 100)), Lambda=float(rng.uniform(15, 25)), P_hat0=tuple(P))
+        ctrl = RAOFTC.section6(Ks=float(rng.uniform(60, 100)), Lambda=float(rng.uniform(15, 25)), P_hat0=tuple(P))
         runs.append(BatchRun(plant, ctrl, ref, dist, params={"k": k}))
     return runs
 
@@ -287,9 +287,9 @@ def main(argv=None):
     rows.append(("(b) scipy solve_ivp RK45, rtol 1e-6, atol 1e-8, piecewise", wb, eb, nb))
 
     say("(a) flexjoint engine ...")
-    auto = choose_dt(plant, RAOFTC(), ref, dist, T=T)
+    auto = choose_dt(plant, RAOFTC.section6(), ref, dist, T=T)
     for label, dt in (("(a) flexjoint RK4, dt = 1e-4", 1e-4), (f"(a) flexjoint RK4, automatic dt = {auto.dt:.3g}", None)):
-        wa, ra, na = timed(lambda: simulate(plant, RAOFTC(), ref, dist, T=T, dt=dt), args.repeat)
+        wa, ra, na = timed(lambda: simulate(plant, RAOFTC.section6(), ref, dist, T=T, dt=dt), args.repeat)
         ea = max_err(ra.t, ra.q, t_ref, q_ref)
         rows.insert(len(rows) - 1, (label, wa, ea, na))
 

@@ -26,7 +26,7 @@ def compiled():
     sc = PaperScenario()
     plant = sc.plant()
     pp = plant.kernel()
-    lp = RAOFTC().kernel(plant)
+    lp = RAOFTC.section6().kernel(plant)
     rp = sc.reference().kernel()
     _, levels, dp = sc.disturbance().kernel(3.0)
     wl = work_layout(plant.rigid.kind, plant.n, int(lp[4]), int(lp[5]))
@@ -97,7 +97,7 @@ def test_comparison_discriminates(compiled, rng, monkeypatch):
 
 def test_solve_ivp_trajectory_matches_simulate(compiled):
     sc = compiled["sc"]
-    r = simulate(compiled["plant"], RAOFTC(), sc.reference(), sc.disturbance(), T=0.3, dt=2.5e-5)
+    r = simulate(compiled["plant"], RAOFTC.section6(), sc.reference(), sc.disturbance(), T=0.3, dt=2.5e-5)
     t, x = bl.run_solve_ivp(T=0.3, method="DOP853", rtol=1e-10, atol=1e-10, t_eval=r.t)
     np.testing.assert_array_equal(t, r.t)
     assert np.max(np.abs(x[:, 0:2] - r.q)) < 1e-8

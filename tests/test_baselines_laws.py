@@ -196,13 +196,13 @@ def draw_case(rng, law, opt):
     plant = FlexibleJointPlant(two_link(P=tuple(p["P"]), g=p["g"], J=tuple(p["J"])), K=tuple(p["K"]))
     if law == "pd":
         p.update(KP=u(100, 5000, N), KD=u(1, 100, N), ref_filter=u(200, 3000, N))
-        spec = PDGravity(KP_motor=tuple(p["KP"]), KD_motor=tuple(p["KD"]), ref_filter=tuple(p["ref_filter"]), **opt)
+        spec = PDGravity.textbook(KP_motor=tuple(p["KP"]), KD_motor=tuple(p["KD"]), ref_filter=tuple(p["ref_filter"]), **opt)
     elif law == "composite":
         p.update(KP=u(50, 2000, N), KD=u(5, 100, N), Kv=u(0.05, 2, N))
-        spec = SpongComposite(KP_slow=tuple(p["KP"]), KD_slow=tuple(p["KD"]), Kv_fast=tuple(p["Kv"]))
+        spec = SpongComposite.textbook(KP_slow=tuple(p["KP"]), KD_slow=tuple(p["KD"]), Kv_fast=tuple(p["Kv"]))
     else:
         p.update(pole=u(5, 80, N), ref_filter=u(200, 3000, N))
-        spec = FeedbackLinearisation(pole=tuple(p["pole"]), ref_filter=tuple(p["ref_filter"]), **opt)
+        spec = FeedbackLinearisation.textbook(pole=tuple(p["pole"]), ref_filter=tuple(p["ref_filter"]), **opt)
     ref = SumOfSines(amplitude=u(0.1, 0.5, (N, 2)), omega=u(3, 12, (N, 2)), phase=u(0, 2 * np.pi, (N, 2)),
                      offset=u(-1, 1, N))
     return Controller(spec, plant, ref), p, ref
@@ -262,8 +262,13 @@ TRACKING_BOUNDS = {"pd-gravity": (0.015, 0.014), "spong-composite": (0.011, 0.00
 
 
 def _paper(name):
+    """The paper scenario run by ``name`` with its textbook gains (docs/controllers.md's figures)."""
+    from dataclasses import replace
+
+    from flexjoint.controllers.registry import get
     from flexjoint.scenarios.paper import PaperScenario
-    return PaperScenario().scenario(name)
+    sc = PaperScenario().scenario(name)
+    return replace(sc, controller=get(name).spec.textbook()) if name in LAWS else sc
 
 
 def _run(sc, spec=None, ref=None, dist="paper", T=3.0, nominal=None):
@@ -290,10 +295,10 @@ def _set_point(q_d):
                       offset=np.asarray(q_d, float))
 
 
-@pytest.mark.parametrize("spec", [PDGravity(mode="regulation", compensation="constant"),
-                                  PDGravity(mode="regulation", compensation="online", iterations=0),
-                                  PDGravity(mode="regulation", compensation="online", iterations=3),
-                                  SpongComposite(), FeedbackLinearisation()], ids=lambda s: s.settings()["controller"]
+@pytest.mark.parametrize("spec", [PDGravity.textbook(mode="regulation", compensation="constant"),
+                                  PDGravity.textbook(mode="regulation", compensation="online", iterations=0),
+                                  PDGravity.textbook(mode="regulation", compensation="online", iterations=3),
+                                  SpongComposite.textbook(), FeedbackLinearisation.textbook()], ids=lambda s: s.settings()["controller"]
                          + "-" + str(getattr(s, "compensation", "")) + str(getattr(s, "iterations", "")))
 def test_regulation_reaches_the_set_point(spec):
     """From rest at q = 0 to q_d = (0.6, -0.4) rad, no disturbance: e and theta' vanish."""

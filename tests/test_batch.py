@@ -13,10 +13,10 @@ T, DT = 1.5, 2e-4
 def _runs(ref, dist):
     P = np.array(two_link().P)
     return [
-        BatchRun(FlexibleJointPlant(two_link(), K=1e4), RAOFTC(), ref, dist, params={"case": "nominal"}),
-        BatchRun(FlexibleJointPlant(two_link(P=P * 1.15), K=3e3), RAOFTC(P_hat0=tuple(P)), ref, dist,
+        BatchRun(FlexibleJointPlant(two_link(), K=1e4), RAOFTC.section6(), ref, dist, params={"case": "nominal"}),
+        BatchRun(FlexibleJointPlant(two_link(P=P * 1.15), K=3e3), RAOFTC.section6(P_hat0=tuple(P)), ref, dist,
                  params={"case": "heavier, softer"}),
-        BatchRun(FlexibleJointPlant(two_link(), K=1e4), RAC(Ks=60.0), ref,
+        BatchRun(FlexibleJointPlant(two_link(), K=1e4), RAC.section6(Ks=60.0), ref,
                  Disturbance(n=2, pulses=(Pulse(1.0, 2.0, (1.0, -1.0)),)), params={"case": "rac"}),
     ]
 
@@ -42,7 +42,7 @@ def test_batch_rows_equal_runs_one_by_one(ref, dist):
 
 def test_a_diverging_member_does_not_disturb_the_others(ref, dist):
     runs = _runs(ref, dist)
-    bad = BatchRun(FlexibleJointPlant(two_link(), K=100.0), RAOFTC(), ref, dist, params={"case": "K=100"})
+    bad = BatchRun(FlexibleJointPlant(two_link(), K=100.0), RAOFTC.section6(), ref, dist, params={"case": "K=100"})
     mixed = run_batch([runs[0], bad, runs[1]], T=T, dt=DT)
     clean = run_batch([runs[0], runs[1]], T=T, dt=DT)
     assert list(mixed.table["diverged"]) == [False, True, False]
@@ -64,7 +64,7 @@ def test_chunked_batch_with_progress_equals_one_call(ref, dist, capsys):
 
 def test_batch_refuses_members_that_cannot_share_a_grid(ref, dist):
     runs = _runs(ref, dist)
-    other = BatchRun(runs[0].plant, RAOFTC(), ref, Disturbance(n=2, pulses=(Pulse(0.5, 2.0, (1.0, 1.0)),)))
+    other = BatchRun(runs[0].plant, RAOFTC.section6(), ref, Disturbance(n=2, pulses=(Pulse(0.5, 2.0, (1.0, 1.0)),)))
     with pytest.raises(ValueError, match="same disturbance switching times"):
         run_batch([runs[0], other], T=T, dt=DT)
     with pytest.raises(ValueError, match="batch.decimate"):
@@ -76,7 +76,7 @@ def test_lanes_with_shared_inputs_and_a_padded_group_equal_runs_one_by_one(ref, 
     two groups of LANES lanes, the second padded.  Every row equals its run alone, exactly."""
     from flexjoint.simulation.lanes import LANES
     ks = np.linspace(3e3, 2e4, 10)
-    runs = [BatchRun(FlexibleJointPlant(two_link(), K=float(k)), RAOFTC(), ref, dist, params={"k": k}) for k in ks]
+    runs = [BatchRun(FlexibleJointPlant(two_link(), K=float(k)), RAOFTC.section6(), ref, dist, params={"k": k}) for k in ks]
     assert LANES < len(runs) < 2 * LANES
     out = run_batch(runs, T=0.5, dt=DT)
     for i, r in enumerate(runs):
@@ -96,7 +96,7 @@ from flexjoint.scenarios.paper import PaperScenario
 from flexjoint.simulation import lanes
 plant = PaperScenario().plant()
 pp = plant.kernel()
-lp = RAOFTC().kernel(plant)
+lp = RAOFTC.section6().kernel(plant)
 kind, n, n_par, n_mc = (int(v) for v in pp[:4])
 sig = (types.float64, types.float64[::1], types.int64, types.float64[::1], types.float64[:, ::1],
        *(types.literal(v) for v in (lanes.LANES, law_code(lp, pp), int(lp[0]), kind, n, n_par, n_mc)))

@@ -28,8 +28,8 @@ def _meas(rng):
 def test_readings_differ_exactly_where_spec_says(plant, ref, rng):
     """docs/fidelity.md, 'Slow law readings': K uses M vs M_hat in (33); (36) has the oracle P - P_hat vs leakage."""
     sigma = 0.3
-    cp = Controller(RAOFTC(reading="paper", sigma=sigma), plant, ref)
-    ci = Controller(RAOFTC(reading="implementable", sigma=sigma), plant, ref)
+    cp = Controller(RAOFTC.section6(reading="paper", sigma=sigma), plant, ref)
+    ci = Controller(RAOFTC.section6(reading="implementable", sigma=sigma), plant, ref)
     P_hat0 = P.copy()
     for _ in range(20):
         P_hat = P * rng.uniform(0.6, 1.4, 5)
@@ -55,8 +55,8 @@ def test_readings_differ_exactly_where_spec_says(plant, ref, rng):
 
 
 def test_readings_coincide_when_estimate_is_exact(plant, ref, rng):
-    cp = Controller(RAOFTC(reading="paper"), plant, ref)
-    ci = Controller(RAOFTC(reading="implementable"), plant, ref)
+    cp = Controller(RAOFTC.section6(reading="paper"), plant, ref)
+    ci = Controller(RAOFTC.section6(reading="implementable"), plant, ref)
     xc = _state(cp, rng, P)
     q, th = _meas(rng)
     up, dp, _ = cp.derivative(0.3, xc, q, th)
@@ -66,8 +66,8 @@ def test_readings_coincide_when_estimate_is_exact(plant, ref, rng):
 
 
 def test_regressor_choice_only_changes_adaptation(plant, ref, rng):
-    c_imp = Controller(RAOFTC(regressor="improved"), plant, ref)
-    c_std = Controller(RAOFTC(regressor="standard"), plant, ref)
+    c_imp = Controller(RAOFTC.section6(regressor="improved"), plant, ref)
+    c_std = Controller(RAOFTC.section6(regressor="standard"), plant, ref)
     xc = _state(c_imp, rng, P * 1.1)
     q, th = _meas(rng)
     u1, d1, s1 = c_imp.derivative(0.7, xc, q, th)
@@ -82,7 +82,7 @@ def test_regressor_choice_only_changes_adaptation(plant, ref, rng):
 
 def test_robust_term_saturation_branches(plant, ref, rng):
     """(34)-(35): Phi = d^T f s inside ||s|| <= l1, d^T f sign(s) outside; RAC (67) always sign(s)."""
-    c = Controller(RAOFTC(), plant, ref)
+    c = Controller(RAOFTC.section6(), plant, ref)
     t = 0.0
     qdes, qdes_d, _ = ref(t)
     for scale, inside in ((0.01, True), (5.0, False)):
@@ -110,7 +110,7 @@ def test_robust_term_saturation_branches(plant, ref, rng):
 
 
 def test_rac_robust_term_is_sign(plant, ref, rng):
-    c = Controller(RAC(), plant, ref)
+    c = Controller(RAC.section6(), plant, ref)
     xc = np.zeros_like(c.state)
     xc[4:9] = P
     xc[9:] = (0.5, 2.0, 0.1)
@@ -129,7 +129,7 @@ def test_rac_robust_term_is_sign(plant, ref, rng):
 
 def test_h0_is_the_slow_manifold_torque(plant, ref, rng):
     """h0 = M (M+J)^-1 u_s + J (M+J)^-1 (C q' + G) at the estimate, eq. (13) at mu = 0."""
-    c = Controller(RAOFTC(), plant, ref)
+    c = Controller(RAOFTC.section6(), plant, ref)
     P_hat = P * 0.9
     xc = _state(c, rng, P_hat)
     q, th = _meas(rng)
@@ -144,7 +144,7 @@ def test_fast_gains_computed_mode(plant, ref, rng):
     """K_P = J mu k_p - J (J^-1 + M_hat^-1), K_D = J mu k_v (eq. 40)."""
     from flexjoint.models.singular_perturbation import fast_gains_from_kp_kv
     kp, kv = (2e5, 3e5), (400.0, 500.0)
-    c = Controller(RAOFTC(fast_gains="computed", kp=kp, kv=kv), plant, ref)
+    c = Controller(RAOFTC.section6(fast_gains="computed", kp=kp, kv=kv), plant, ref)
     P_hat = P * 1.05
     xc = _state(c, rng, P_hat)
     q, th = _meas(rng)
@@ -154,7 +154,7 @@ def test_fast_gains_computed_mode(plant, ref, rng):
 
 
 def test_both_controllers_keep_errors_bounded(plant, ref, dist):
-    for spec in (RAOFTC(), RAOFTC(reading="paper"), RAC()):
+    for spec in (RAOFTC.section6(), RAOFTC.section6(reading="paper"), RAC.section6()):
         r = simulate(plant, spec, ref, dist, T=3.0, dt=1e-4, record_every=10)
         late = r.t > 0.5
         assert np.all(np.isfinite(r.x))
@@ -165,8 +165,8 @@ def test_both_controllers_keep_errors_bounded(plant, ref, dist):
 def test_output_feedback_beats_rac_on_tracking(plant, ref, dist):
     """The paper's main ordering (RMS of e lower with RA-OFTC) holds under the defaults of docs/fidelity.md."""
     from flexjoint.metrics import rms
-    ra = simulate(plant, RAOFTC(), ref, dist, T=3.0, dt=1e-4, record_every=5)
-    rb = simulate(plant, RAC(), ref, dist, T=3.0, dt=1e-4, record_every=5)
+    ra = simulate(plant, RAOFTC.section6(), ref, dist, T=3.0, dt=1e-4, record_every=5)
+    rb = simulate(plant, RAC.section6(), ref, dist, T=3.0, dt=1e-4, record_every=5)
     assert rms(ra.t, ra.e) < rms(rb.t, rb.e)
 
 
@@ -182,7 +182,7 @@ def test_output_feedback_beats_rac_on_tracking(plant, ref, dist):
 ])
 def test_bad_gains_name_the_field(plant, kw, field):
     with pytest.raises(ValueError) as ei:
-        RAOFTC(**kw).kernel(plant)
+        RAOFTC.section6(**kw).kernel(plant)
     assert field in str(ei.value)
     assert "\n" not in str(ei.value)
 
@@ -193,6 +193,6 @@ def test_unknown_controller_name():
 
 
 def test_full_state_controller_demands_velocities(plant, ref):
-    c = Controller(RAC(), plant, ref)
+    c = Controller(RAC.section6(), plant, ref)
     with pytest.raises(ValueError, match="full-state"):
         c.reset(0.0, np.zeros(2), np.zeros(2))

@@ -58,7 +58,7 @@ PULSE_INSIDE = Disturbance(n=2, pulses=(Pulse(0.1013, 0.2027, (3.0, 2.0)),))
 @pytest.mark.parametrize("dist", [section6_disturbance(), PULSE_INSIDE], ids=["section6", "pulse-inside"])
 def test_rk4_order_four(plant, ref, dist):
     T = 0.3
-    run = lambda dt: simulate(plant, RAOFTC(), ref, dist, T=T, dt=dt, record_every=ONLY_ENDS)  # noqa: E731
+    run = lambda dt: simulate(plant, RAOFTC.section6(), ref, dist, T=T, dt=dt, record_every=ONLY_ENDS)  # noqa: E731
     x_ref = run(6.25e-6).x[-1]
     dts = np.array([4e-4, 2e-4, 1e-4, 5e-5])
     finals = [run(dt).x[-1] for dt in dts]
@@ -71,7 +71,7 @@ def test_rk4_order_four(plant, ref, dist):
         assert 3.5 < slope < 4.5, (slope, err)
         assert np.all(err[:-1] / err[1:] > 11)          # every halving, not only on average
     if dist is PULSE_INSIDE:                            # the pulse does change the answer a lot
-        x_nopulse = simulate(plant, RAOFTC(), ref, None, T=T, dt=1e-4, record_every=ONLY_ENDS).x[-1]
+        x_nopulse = simulate(plant, RAOFTC.section6(), ref, None, T=T, dt=1e-4, record_every=ONLY_ENDS).x[-1]
         assert np.abs(x_nopulse[:2] - x_ref[:2]).max() > 1e4 * err_q.max()
 
 
@@ -96,7 +96,7 @@ def test_recorded_times_hit_edges_and_tau_switches_there(plant, ref):
     dt = 3e-4
     assert not float(1.0 / dt).is_integer()              # 3333.33 steps: a uniform grid misses t = 1
     assert 1.0 not in np.arange(0, 2.1, dt)
-    r = simulate(plant, RAOFTC(), ref, section6_disturbance(), T=2.1, dt=dt, record_every=1)
+    r = simulate(plant, RAOFTC.section6(), ref, section6_disturbance(), T=2.1, dt=dt, record_every=1)
     assert 1.0 in r.t and 2.0 in r.t
     assert np.all(np.diff(r.t) > 0) and np.diff(r.t).max() <= dt * (1 + 1e-12)
     on = (r.t >= 1.0) & (r.t < 2.0)
@@ -112,9 +112,9 @@ def test_recorded_times_hit_edges_and_tau_switches_there(plant, ref):
 # --------------------------------------------------------------------------
 # Divergence is reported, not returned
 # --------------------------------------------------------------------------
-@pytest.mark.parametrize("K, spec, T, dt", [(100.0, RAOFTC(), 1.0, 1e-4),       # unstable plant/gains
-                                            (100.0, RAC(), 1.0, 1e-4),
-                                            (1e4, RAOFTC(KP=-5.0), 0.2, 1e-4)])  # destabilising fast gain
+@pytest.mark.parametrize("K, spec, T, dt", [(100.0, RAOFTC.section6(), 1.0, 1e-4),       # unstable plant/gains
+                                            (100.0, RAC.section6(), 1.0, 1e-4),
+                                            (1e4, RAOFTC.section6(KP=-5.0), 0.2, 1e-4)])  # destabilising fast gain
 def test_divergence_raises_with_time_signal_and_partial_result(ref, K, spec, T, dt):
     plant = FlexibleJointPlant(two_link(), K=K)
     with pytest.raises(DivergenceError) as info:
@@ -137,7 +137,7 @@ def test_divergence_raises_with_time_signal_and_partial_result(ref, K, spec, T, 
 # RA-OFTC never reads velocities
 # --------------------------------------------------------------------------
 def test_engine_run_of_output_feedback_law_is_finite(plant, ref):
-    r = simulate(plant, RAOFTC(), ref, PULSE_INSIDE, T=0.25, dt=1e-4)
+    r = simulate(plant, RAOFTC.section6(), ref, PULSE_INSIDE, T=0.25, dt=1e-4)
     for arr in (r.x, r.u, *r.signals.values()):
         assert np.all(np.isfinite(arr))
     assert np.abs(r.u).max() > 1.0                      # it did something
@@ -159,7 +159,7 @@ def test_nan_velocities_discriminate_between_laws(plant, ref):
     x0 = plant.rest_state(np.zeros(2))
     nan = np.full(2, np.nan)
     qdes = ref(0.01)
-    for spec, finite in ((RAOFTC(), True), (RAC(), False)):
+    for spec, finite in ((RAOFTC.section6(), True), (RAC.section6(), False)):
         lk = spec.kernel(plant)
         xc = initial_controller_state(plant.kernel(), lk, ref.kernel(), x0)
         u, dxc, sig = _law_kernel_call(lk, 2, 5, xc, x0[:2], x0[2:4], nan, nan.copy(), qdes)
@@ -172,7 +172,7 @@ def test_controller_derivative_ignores_velocities_for_raoftc_only(plant, ref):
     q, th = x0[:2] + 1e-3, x0[2:4] - 2e-3
     garbage = dict(qdot=rng.normal(size=2) * 1e3, thetadot=np.array([np.nan, np.inf]))
 
-    ctrl = Controller(RAOFTC(), plant, ref)
+    ctrl = Controller(RAOFTC.section6(), plant, ref)
     ctrl.reset(0.0, x0[:2], x0[2:4])
     xc = ctrl.state + rng.normal(size=ctrl.state.size) * 1e-3
     u0, d0, s0 = ctrl.derivative(0.02, xc, q, th)
@@ -183,7 +183,7 @@ def test_controller_derivative_ignores_velocities_for_raoftc_only(plant, ref):
         np.testing.assert_array_equal(s0[name], s1[name])
     assert np.all(np.isfinite(u0))
 
-    rac = Controller(RAC(), plant, ref)
+    rac = Controller(RAC.section6(), plant, ref)
     rac.reset(0.0, x0[:2], x0[2:4], np.zeros(2), np.zeros(2))
     xc = rac.state
     ua, da, _ = rac.derivative(0.02, xc, q, th, qdot=np.zeros(2), thetadot=np.zeros(2))
@@ -200,8 +200,8 @@ def test_controller_derivative_ignores_velocities_for_raoftc_only(plant, ref):
 def test_python_rk4_over_rhs_and_derivative_reproduces_engine(plant, ref):
     T, dt = 0.05, 1e-4
     dist = Disturbance(n=2, pulses=(Pulse(0.0213, 0.0371, (3.0, -2.0)),))
-    r = simulate(plant, RAOFTC(), ref, dist, T=T, dt=dt, record_every=1)
-    ctrl = Controller(RAOFTC(), plant, ref)
+    r = simulate(plant, RAOFTC.section6(), ref, dist, T=T, dt=dt, record_every=1)
+    ctrl = Controller(RAOFTC.section6(), plant, ref)
     xp0 = plant.rest_state(np.zeros(2))
     ctrl.reset(0.0, xp0[:2], xp0[2:4])
     x = np.concatenate([xp0, ctrl.state])
@@ -236,7 +236,7 @@ def test_python_rk4_over_rhs_and_derivative_reproduces_engine(plant, ref):
 
 def _sampled_loop(plant, ref, dist, T, dt):
     """Controller.reset, then Controller.step held over each RK4 plant step; returns e at the steps."""
-    ctrl = Controller(RAOFTC(), plant, ref)
+    ctrl = Controller(RAOFTC.section6(), plant, ref)
     x = plant.rest_state(np.zeros(2))
     u0 = ctrl.reset(0.0, x[:2], x[2:4])
     N = int(round(T / dt))
@@ -256,7 +256,7 @@ def _sampled_loop(plant, ref, dist, T, dt):
 def test_sampled_step_loop_tracks_engine(plant, ref):
     T = 0.3
     dist = section6_disturbance()
-    eng = simulate(plant, RAOFTC(), ref, dist, T=T, dt=1e-4, record_every=1)
+    eng = simulate(plant, RAOFTC.section6(), ref, dist, T=T, dt=1e-4, record_every=1)
     e1, u0 = _sampled_loop(plant, ref, dist, T, 1e-4)
     np.testing.assert_allclose(u0, eng.u[0], rtol=1e-12)          # same law, same first torque
     assert e1.shape == eng.e.shape
@@ -264,7 +264,7 @@ def test_sampled_step_loop_tracks_engine(plant, ref):
     gap1 = np.abs(e1 - eng.e).max()
     assert gap1 < 0.005 * emax                                    # observed 0.0012
     # the gap is first order in the sample time: it halves with it (engine on the same grid)
-    eng2 = simulate(plant, RAOFTC(), ref, dist, T=T, dt=5e-5, record_every=2)
+    eng2 = simulate(plant, RAOFTC.section6(), ref, dist, T=T, dt=5e-5, record_every=2)
     e2, _ = _sampled_loop(plant, ref, dist, T, 5e-5)
     gap2 = np.abs(e2[::2] - eng2.e).max()
     assert 0.45 < gap2 / gap1 < 0.55                              # observed 0.500
@@ -284,7 +284,7 @@ _SUBPROCESS = textwrap.dedent("""
     from flexjoint.simulation import section6_reference
     from flexjoint.simulation import Disturbance, Pulse
     dist = Disturbance(n=2, pulses=(Pulse(0.0041, 0.0077, (3.0, 2.0)),))
-    r = simulate(FlexibleJointPlant(two_link(), K=1e4), RAOFTC(), section6_reference(), dist,
+    r = simulate(FlexibleJointPlant(two_link(), K=1e4), RAOFTC.section6(), section6_reference(), dist,
                  T=0.01, dt=1e-4, record_every=1000)
     np.save(sys.argv[1], r.x[-1])
 """)
@@ -298,7 +298,7 @@ def test_disable_jit_matches_jitted(tmp_path, plant, ref):
     assert proc.returncode == 0, proc.stderr
     x_py = np.load(out)
     dist = Disturbance(n=2, pulses=(Pulse(0.0041, 0.0077, (3.0, 2.0)),))
-    x_jit = simulate(plant, RAOFTC(), ref, dist, T=0.01, dt=1e-4, record_every=1000).x[-1]
+    x_jit = simulate(plant, RAOFTC.section6(), ref, dist, T=0.01, dt=1e-4, record_every=1000).x[-1]
     assert np.allclose(x_py, x_jit, rtol=1e-10, atol=1e-10)
     assert np.abs(x_jit[:2] - plant.rest_state(np.zeros(2))[:2]).max() > 1e-4   # it moved
 
@@ -308,7 +308,7 @@ def test_disable_jit_matches_jitted(tmp_path, plant, ref):
 # --------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def small_result(plant, ref):
-    return simulate(plant, RAOFTC(), ref, PULSE_INSIDE, T=0.12, dt=1e-4, record_every=10)
+    return simulate(plant, RAOFTC.section6(), ref, PULSE_INSIDE, T=0.12, dt=1e-4, record_every=10)
 
 
 def _expected_columns(n=2, n_par=5):

@@ -611,7 +611,7 @@ def test_random_controller_calls_are_clean_or_refused_leaving_the_state_as_a_twi
     mode, law, calls = m
     plant = FlexibleJointPlant(two_link(), K=1e4)
     ref = section6_reference()
-    spec = RAOFTC(reading="implementable") if law == "ra-oftc" else RAC()
+    spec = RAOFTC.section6(reading="implementable") if law == "ra-oftc" else RAC.section6()
     c, twin = (Controller(spec, plant, ref if mode == "bound" else None) for _ in range(2))
     x = plant.rest_state(np.zeros(2))
     base = dict(q=x[:2].copy(), theta=x[2:4].copy())

@@ -184,12 +184,12 @@ def test_a_spring_too_soft_to_hold_the_arm_is_refused_at_load(capsys, tmp_path):
 ])
 def test_simulate_refuses_wrong_types_naming_the_argument(kw, name):
     with pytest.raises(TypeError, match=f"^{name}: must be") as ei:
-        simulate(PLANT, RAOFTC(), REF, None, **{"T": 0.1, **kw})
+        simulate(PLANT, RAOFTC.section6(), REF, None, **{"T": 0.1, **kw})
     assert isinstance(ei.value, ValueError)                   # the CLI's one line catches it too
 
 
 @pytest.mark.parametrize("args, name", [
-    ((None, RAOFTC(), REF), "plant"), ((PLANT, "ra-oftc", REF), "controller"), ((PLANT, RAOFTC(), None), "reference"),
+    ((None, RAOFTC.section6(), REF), "plant"), ((PLANT, "ra-oftc", REF), "controller"), ((PLANT, RAOFTC.section6(), None), "reference"),
 ])
 def test_simulate_refuses_wrong_objects(args, name):
     with pytest.raises(ValueError, match=f"^{name}: "):
@@ -198,7 +198,7 @@ def test_simulate_refuses_wrong_objects(args, name):
 
 # ---- Controller: checked first, never poisoned ------------------------------------------------------------
 def fresh(spec=None, reference=REF):
-    c = Controller(spec or RAOFTC(reading="implementable"), PLANT, reference)
+    c = Controller(spec or RAOFTC.section6(reading="implementable"), PLANT, reference)
     x = PLANT.rest_state(np.zeros(2))
     kw = dict(q_d=REF(0.0)[0], q_d_dot=REF(0.0)[1], q_d_ddot=REF(0.0)[2]) if reference is None else {}
     c.reset(0.0, x[:2], x[2:4], **kw)
@@ -324,8 +324,8 @@ def test_complex_online_reference_is_refused():
         c.step(0.0, x[:2], x[2:4], 1e-4, q_d=qd + 1j, q_d_dot=qdd, q_d_ddot=qddd)
 
 
-@pytest.mark.parametrize("args, name", [((RAOFTC(), None), "plant"), ((RAOFTC(), "two-link"), "plant"),
-                                        (("ra-oftc", PLANT), "controller"), ((RAC(), PLANT, 3.0), "reference")])
+@pytest.mark.parametrize("args, name", [((RAOFTC.section6(), None), "plant"), ((RAOFTC.section6(), "two-link"), "plant"),
+                                        (("ra-oftc", PLANT), "controller"), ((RAC.section6(), PLANT, 3.0), "reference")])
 def test_controller_constructor_names_the_argument(args, name):
     with pytest.raises(ValueError, match=f"^{name}: "):
         Controller(*args)
@@ -561,7 +561,7 @@ def test_mujoco_runs_too_long_for_python_are_refused_before_the_loop(kw, needle,
     import flexjoint.simulation.mujoco_plant as mp
     monkeypatch.setattr(mp, "disturbance_at", lambda *a: pytest.fail("built before the guard"))
     with pytest.raises(ValueError, match=needle + r".*the limit is 1e\+09 steps"):
-        simulate(PLANT, RAC(), REF, None, physics="mujoco", **kw)
+        simulate(PLANT, RAC.section6(), REF, None, physics="mujoco", **kw)
 
 
 def test_mujoco_cli_refuses_before_the_banner(capsys, tmp_path):
@@ -579,7 +579,7 @@ def test_mujoco_builds_no_table_of_every_step(monkeypatch):
     import flexjoint.simulation.mujoco_plant as mp
     from flexjoint.simulation import section6_disturbance
     monkeypatch.setattr(mp, "disturbance_at", lambda *a: pytest.fail("a table of every step was built"))
-    r = simulate(PLANT, RAC(), REF, section6_disturbance(), T=0.002, physics="mujoco", control_rate=1e6,
+    r = simulate(PLANT, RAC.section6(), REF, section6_disturbance(), T=0.002, physics="mujoco", control_rate=1e6,
                  record_every=100)
     assert len(r.t) == 2000 // 100 + 1 and np.all(np.isfinite(r.x))
 
@@ -592,7 +592,7 @@ def test_replaying_the_applied_torque_reproduces_q():
     from flexjoint.simulation import section6_disturbance
     dist = section6_disturbance()
     T, dt = 0.2, 1e-4
-    r1 = simulate(PLANT, RAOFTC(), REF, dist, T=T, dt=dt, sampled=Sampled(rate=1 / dt))
+    r1 = simulate(PLANT, RAOFTC.section6(), REF, dist, T=T, dt=dt, sampled=Sampled(rate=1 / dt))
     r2 = simulate(PLANT, OpenLoop((r1.t, r1.u), hold="zoh"), REF, dist, T=T, dt=dt, sampled=Sampled(rate=1 / dt))
     assert np.abs(r2.q - r1.q).max() < 1e-9 and np.abs(r2.theta - r1.theta).max() < 1e-9
     np.testing.assert_array_equal(r2.u, r1.u)                  # the replay records what it held: the same torque

@@ -206,12 +206,12 @@ def draw_case(rng, law, opt):
     if law == "raoftc":
         p.update(m1=u(0.5, 3), l1=u(0.5, 3), A1=u(200, 3000, N), B1=u(200, 3000, N), A2=u(200, 3000, N),
                  B2=u(200, 3000, N), kp=u(1e4, 1e6, N), kv=u(100, 1e4, N), sigma=u(0.01, 2))
-        spec = RAOFTC(**common, lambda_c=p["lambda_c"], m1=p["m1"], l1=p["l1"],
+        spec = RAOFTC.section6(**common, lambda_c=p["lambda_c"], m1=p["m1"], l1=p["l1"],
                       A1=tuple(p["A1"]), B1=tuple(p["B1"]), A2=tuple(p["A2"]), B2=tuple(p["B2"]),
                       kp=tuple(p["kp"]), kv=tuple(p["kv"]), sigma=p["sigma"], **opt)
     else:
         p.update(h0_filter=u(200, 3000, N))
-        spec = RAC(**common, lambda_c=p["lambda_c"], h0_filter=tuple(p["h0_filter"]), **opt)
+        spec = RAC.section6(**common, lambda_c=p["lambda_c"], h0_filter=tuple(p["h0_filter"]), **opt)
     # q_d, q_d', q_d'' of a few rad/s and tens of rad/s^2 at a random time: two sines per joint
     ref = SumOfSines(amplitude=u(0.1, 0.5, (N, 2)), omega=u(3, 12, (N, 2)), phase=u(0, 2 * np.pi, (N, 2)),
                      offset=u(-1, 1, N))

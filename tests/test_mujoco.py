@@ -67,7 +67,7 @@ def test_wrong_links_are_seen(plant, rng):
     assert np.abs(arm.M()[:2, :2] - plant.rigid.M(x[:2])).max() > 0.1
 
 
-@pytest.mark.parametrize("spec,dt", [(RAOFTC(), 5e-5), (RAC(), 2e-5)], ids=["RA-OFTC", "RAC"])
+@pytest.mark.parametrize("spec,dt", [(RAOFTC.section6(), 5e-5), (RAC.section6(), 2e-5)], ids=["RA-OFTC", "RAC"])
 def test_replayed_torque_gives_the_same_q(plant, ref, dist, spec, dt):
     """Our closed loop's torque, recorded at every RK4 step, fed open loop to MuJoCo: the same q to 1e-6 rad.
 
@@ -87,7 +87,7 @@ def test_replayed_torque_gives_the_same_q(plant, ref, dist, spec, dt):
 
 # RA-OFTC's RMS gap was 24 % while Controller.step evaluated the reference inside the sample (issue 12);
 # with the sampled-data rule of controllers/discrete.py it is 0.04 %, as RAC's.
-CLOSED_LOOP = [RAC(), RAOFTC(reading="implementable"), RAOFTC(reading="paper")]
+CLOSED_LOOP = [RAC.section6(), RAOFTC.section6(reading="implementable"), RAOFTC.section6(reading="paper")]
 
 
 @pytest.mark.parametrize("spec", CLOSED_LOOP, ids=["RAC", "RA-OFTC-implementable", "RA-OFTC-paper"])
@@ -108,13 +108,13 @@ def test_closed_loop_on_mujoco_tracks_as_ours(plant, ref, dist, spec):
 
 
 def test_simulate_dispatches_to_mujoco_and_keeps_the_result_type(plant, ref, dist):
-    r = simulate(plant, RAC(), ref, dist, T=0.02, physics="mujoco", control_rate=1e3, record_every=5)
-    r1 = simulate_mujoco(plant, RAC(), ref, dist, T=0.02, control_rate=1e3, record_every=5)
+    r = simulate(plant, RAC.section6(), ref, dist, T=0.02, physics="mujoco", control_rate=1e3, record_every=5)
+    r1 = simulate_mujoco(plant, RAC.section6(), ref, dist, T=0.02, control_rate=1e3, record_every=5)
     assert np.array_equal(r.x, r1.x) and np.array_equal(r.u, r1.u)
     assert r.settings["simulation"]["physics"] == "mujoco" and r.settings["simulation"]["dt"] == 1e-4
-    assert r.t.size == 41 and r.x.shape[1] == simulate(plant, RAC(), ref, dist, T=0.02, dt=1e-4).x.shape[1]
+    assert r.t.size == 41 and r.x.shape[1] == simulate(plant, RAC.section6(), ref, dist, T=0.02, dt=1e-4).x.shape[1]
     # the torque is held over each 1 ms sample: ten MuJoCo steps of 0.1 ms share one u
-    held = simulate_mujoco(plant, RAC(), ref, dist, T=0.003, control_rate=1e3)
+    held = simulate_mujoco(plant, RAC.section6(), ref, dist, T=0.003, control_rate=1e3)
     assert np.array_equal(held.u[0], held.u[9]) and not np.array_equal(held.u[9], held.u[10])
     assert set(r.signals) == set(r1.signals) and r.signals["eta"].shape == (41, 2)
 
@@ -131,7 +131,7 @@ def test_simulate_dispatches_to_mujoco_and_keeps_the_result_type(plant, ref, dis
 ])
 def test_bad_input_is_one_line_naming_the_argument(plant, ref, kw, needle):
     with pytest.raises(ValueError) as exc:
-        simulate(plant, RAC(), ref, None, T=0.02, **kw)
+        simulate(plant, RAC.section6(), ref, None, T=0.02, **kw)
     assert needle in str(exc.value) and "\n" not in str(exc.value)
 
 
@@ -146,7 +146,7 @@ def test_model_refusals(ref):
 
 def test_blow_up_raises_divergence_error(plant, ref):
     with pytest.raises(DivergenceError) as exc:
-        simulate_mujoco(plant, RAC(), ref, Disturbance(n=2), T=0.01, control_rate=1e3, blowup=1.0)
+        simulate_mujoco(plant, RAC.section6(), ref, Disturbance(n=2), T=0.01, control_rate=1e3, blowup=1.0)
     assert exc.value.result is not None and exc.value.t == pytest.approx(1e-3)
 
 
@@ -162,8 +162,8 @@ def test_cli_run_on_mujoco(tmp_path):
 
 
 def test_a_plain_callable_reference_runs_as_the_bound_one(plant, ref):
-    r1 = simulate_mujoco(plant, RAC(), ref, None, T=0.01, control_rate=1e3)
-    r2 = simulate_mujoco(plant, RAC(), lambda t: ref(t), None, T=0.01, control_rate=1e3)
+    r1 = simulate_mujoco(plant, RAC.section6(), ref, None, T=0.01, control_rate=1e3)
+    r2 = simulate_mujoco(plant, RAC.section6(), lambda t: ref(t), None, T=0.01, control_rate=1e3)
     assert np.array_equal(r1.x, r2.x) and np.array_equal(r1.q_d, r2.q_d)
 
 
@@ -176,9 +176,9 @@ def test_the_run_in_chunks_is_the_run_in_one(plant, ref, dist, monkeypatch, call
     reference = (lambda t: ref(t)) if callable_ref else ref
     for every, rows, t_end in ((3, 167, 0.0498), (5, 101, 0.05)):      # 500 steps: the record at T when 5 | 500
         monkeypatch.setattr(mp, "CHUNK", 20_000)
-        one = simulate_mujoco(plant, RAC(), reference, dist, T=0.05, control_rate=1e3, record_every=every)
+        one = simulate_mujoco(plant, RAC.section6(), reference, dist, T=0.05, control_rate=1e3, record_every=every)
         monkeypatch.setattr(mp, "CHUNK", 7)
-        many = simulate_mujoco(plant, RAC(), reference, dist, T=0.05, control_rate=1e3, record_every=every)
+        many = simulate_mujoco(plant, RAC.section6(), reference, dist, T=0.05, control_rate=1e3, record_every=every)
         for a, b in ((one.t, many.t), (one.x, many.x), (one.u, many.u), (one.q_d, many.q_d),
                      (one.tau_d, many.tau_d), (one.signals["s"], many.signals["s"])):
             np.testing.assert_array_equal(a, b)
@@ -186,9 +186,9 @@ def test_the_run_in_chunks_is_the_run_in_one(plant, ref, dist, monkeypatch, call
 
 
 def test_long_runs_show_progress(plant, ref, capsys):
-    simulate_mujoco(plant, RAC(), ref, None, T=0.01, control_rate=1e3, progress=True)
+    simulate_mujoco(plant, RAC.section6(), ref, None, T=0.01, control_rate=1e3, progress=True)
     assert "MuJoCo" in capsys.readouterr().err
-    simulate_mujoco(plant, RAC(), ref, None, T=0.01, control_rate=1e3)       # short: no bar by default
+    simulate_mujoco(plant, RAC.section6(), ref, None, T=0.01, control_rate=1e3)       # short: no bar by default
     assert capsys.readouterr().err == ""
 
 
@@ -203,7 +203,7 @@ def test_the_size_guard_counts_the_run_before_anything_is_built(plant, ref, monk
         raise AssertionError("the model was built before the guard")
     monkeypatch.setattr(mm, "MujocoArm", no_model)
     with pytest.raises(SizeError) as exc:
-        simulate(plant, RAC(), ref, None, T=3000.0, physics="mujoco", control_rate=1e4)
+        simulate(plant, RAC.section6(), ref, None, T=3000.0, physics="mujoco", control_rate=1e4)
     assert str(exc.value).startswith("simulation.T: T = 3000 s at dt = 0.0001 s") and "\n" not in str(exc.value)
     assert mujoco_record_floats(2, 2 * 2 + 5 + 3, 10) == 1 + 8 + 12 + 6 + 20
     check_run(3000.0, 1e-4, floats_per_record=mujoco_record_floats(2, 12, 10), record_every=1000)
@@ -219,12 +219,12 @@ def test_disable_jit_runs_the_same_loop(plant, ref, dist, tmp_path):
             "from flexjoint import RAC, FlexibleJointPlant, two_link, section6_reference, section6_disturbance\n"
             "from flexjoint.simulation.mujoco_plant import simulate_mujoco\n"
             "assert numba.config.DISABLE_JIT\n"
-            "r = simulate_mujoco(FlexibleJointPlant(two_link(), K=1e4), RAC(), section6_reference(), "
+            "r = simulate_mujoco(FlexibleJointPlant(two_link(), K=1e4), RAC.section6(), section6_reference(), "
             "section6_disturbance(), T=0.01, control_rate=1e3, record_every=5)\n"
             "np.save(sys.argv[1], np.concatenate([r.x.ravel(), r.u.ravel(), r.q_d.ravel()]))\n")
     out = tmp_path / "nojit.npy"
     proc = subprocess.run([sys.executable, "-c", code, str(out)], env=dict(os.environ, NUMBA_DISABLE_JIT="1"),
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    r = simulate_mujoco(plant, RAC(), ref, dist, T=0.01, control_rate=1e3, record_every=5)
+    r = simulate_mujoco(plant, RAC.section6(), ref, dist, T=0.01, control_rate=1e3, record_every=5)
     np.testing.assert_array_equal(np.load(out), np.concatenate([r.x.ravel(), r.u.ravel(), r.q_d.ravel()]))

@@ -148,9 +148,11 @@ def _scenario(name, law, record_every=1):
     mo = _motors(n)
     d = set_path(d, "plant.J", [float(v) for v in mo["J"] * (3.0 if name == "panda" else 2.0)])
     d = set_path(d, "plant.stiffness", [float(v) for v in mo["K"] + 2e3])
-    if law != "ra-oftc":
-        d = set_path(d, "controller.kind", law)
-        d["controller"].pop("gains", None)
+    # the gains the figures of docs/fidelity.md were measured with, written out: section 6's with K_s = 20
+    # (RA-OFTC), the textbook ones (the composite law); the 1 kHz loop needs RA-OFTC's filters at A Ts <= 1
+    gains = (dict(Lambda=20.0, Ks=20.0, Gamma=1000.0, Gamma_d=20.0, KP=1.0, KD=0.01, A1=1000.0, B1=1000.0,
+                  A2=1000.0, B2=1000.0) if law == "ra-oftc" else dict(KP_slow=400.0, KD_slow=40.0, Kv_fast=0.45))
+    d = set_path(d, "controller", {"kind": law, "gains": gains})
     d = set_path(d, "simulation.record_every", record_every)
     d = set_path(d, "simulation.T", T_LOOP)
     return build(d)

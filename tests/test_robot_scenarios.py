@@ -45,7 +45,8 @@ def test_packaged_robots_build_with_their_motor_defaults():
     for name, n in (("two-link-urdf", 2), ("three-link", 3)) + ((("panda", 7),) if PANDA else ()):
         ref = dict(REF3) if n != 7 else {"kind": "sines", "amplitude": 0.01, "omega": 1.0,
                                          "offset": [0, -0.785, 0, -2.356, 0, 1.571, 0.785]}
-        sc = build({"plant": {"robot": name}, "reference": ref, "simulation": {"T": 0.05}})
+        ini = {"q": ref["offset"]} if n == 7 else {}       # on the reference: the rule's torque check passes
+        sc = build({"plant": {"robot": name}, "reference": ref, "initial": ini, "simulation": {"T": 0.05}})
         assert sc.plant.n == n and sc.arm.n == n
         assert sc.plant.J == MOTOR_DEFAULTS[name].J and sc.plant.K == MOTOR_DEFAULTS[name].K
         assert sc.plant.rigid.kind == 2 or len(sc.plant.rigid.P) < 10 * n       # base parameters by default
@@ -231,15 +232,14 @@ def test_three_link_tracking_tracks():
     from flexjoint import simulate
     sc = build(packaged_data("three-link-tracking"))
     r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs())
-    # measured: RMS(e) 1.80e-4 rad, max |u| 72.3 Nm (joint 1); Ks = 80 diverges
-    assert rms_all(r) < 3.6e-4
+    # measured: RMS(e) 7.9e-5 rad, max |u| 72.3 Nm (joint 1), at the design rule's gains; section 6's diverge
+    assert rms_all(r) < 1.6e-4
     assert float(np.abs(r.u).max()) < 100.0
-    bad = set_path(packaged_data("three-link-tracking"), "controller.gains.Ks", 80.0)
-    bad = set_path(bad, "simulation.T", 0.5)
+    from flexjoint import RAOFTC
     from flexjoint.simulation.result import DivergenceError
-    sc = build(bad)
+    sc = build(set_path(packaged_data("three-link-tracking"), "simulation.T", 0.5))
     with pytest.raises(DivergenceError):
-        simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs())
+        simulate(sc.plant, RAOFTC.section6(), sc.reference, sc.disturbance, **sc.simulate_kwargs())
 
 
 @needs_panda
@@ -255,8 +255,8 @@ def test_flexjoint_run_panda_flexible(tmp_path, capsys):
     for i in range(1, 8):
         assert f"rms[{i}]" in printed and f"max_torque[{i}]" in printed and f"adjusting_time[{i}]" in printed
     m = json.loads((out / "metrics.json").read_text())["metrics"]
-    # measured: RMS(e) 6.51e-5 rad; max |u| 21.7 Nm (joint 4), under the URDF effort limits
-    assert m["rms[all]"] < 1.3e-4
+    # measured: RMS(e) 5.1e-5 rad (the design rule's gains); max |u| 21.7 Nm (joint 4), under the effort limits
+    assert m["rms[all]"] < 1.0e-4
     effort = [87.0] * 4 + [12.0] * 3
     assert all(m[f"max_torque[{i + 1}]"] < effort[i] for i in range(7))
     png = Image.open(out / "run.png")

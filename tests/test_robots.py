@@ -78,7 +78,7 @@ def test_urdf_closed_loop_is_the_closed_form(urdf_plants, name, kw):
 
 def test_urdf_full_parameters_closed_loop(urdf_plants):
     """The full 20 inertial parameters give the same frozen closed loop as well."""
-    spec = RAOFTC(**FROZEN)
+    spec = RAOFTC.section6(**FROZEN)
     a = simulate(CLOSED, spec, REF, DIST, T=1.0, dt=1e-4)
     b = simulate(urdf_plants[False], spec, REF, DIST, T=1.0, dt=1e-4)
     assert np.abs(a.x[:, :8] - b.x[:, :8]).max() < 1e-10
@@ -89,8 +89,8 @@ def test_urdf_table1_with_adaptation(urdf_plants):
     no URDF reproduces: the closed form's p3 and p5 are independent, a URDF with l1 = 1 m has p3 = p5), so
     the trajectories differ slightly; Table I's tracking figures agree to 0.2 % (measured: RMS(e) 0.007638
     against 0.007638 for RA-OFTC, max torque 661.73 against 661.74 Nm)."""
-    a = table1_metrics(simulate(CLOSED, RAOFTC(), REF, DIST, T=3.0, dt=1e-4), REF.peak_amplitude())
-    b = table1_metrics(simulate(urdf_plants[True], RAOFTC(), REF, DIST, T=3.0, dt=1e-4), REF.peak_amplitude())
+    a = table1_metrics(simulate(CLOSED, RAOFTC.section6(), REF, DIST, T=3.0, dt=1e-4), REF.peak_amplitude())
+    b = table1_metrics(simulate(urdf_plants[True], RAOFTC.section6(), REF, DIST, T=3.0, dt=1e-4), REF.peak_amplitude())
     for k in ("rms[all]", "rms[1]", "rms[2]", "max_torque[1]", "max_torque[2]"):
         assert abs(b[k] - a[k]) <= 2e-3 * abs(a[k]), (k, a[k], b[k])
 
@@ -167,7 +167,7 @@ def test_stability_tools_on_three_joints():
     from flexjoint.stability.floquet import closed_loop_floquet
     arm = three_link_arm()
     plant = FlexibleJointPlant(arm.rigid_model(J=0.1, base=True), K=1e4)
-    spec = RAOFTC(Ks=20.0)
+    spec = RAOFTC.section6(Ks=20.0)
     conds = paper_conditions(plant, spec, q0=np.array([0.2, -0.3, 0.4]))
     assert sorted({c.joint for c in conds}) == [1, 2, 3]
     ref = SumOfSines([[0.1]] * 3, [[2 * np.pi * 2.0]] * 3, [[0.0]] * 3, (0.2, -0.3, 0.4))

@@ -26,8 +26,8 @@ from flexjoint.metrics import rms
 from flexjoint.simulation import section6_disturbance, section6_reference
 from flexjoint.simulation.sampled import Sampled, Sensors
 
-SPECS = {"ra-oftc-paper": RAOFTC(reading="paper"), "ra-oftc-implementable": RAOFTC(reading="implementable"),
-         "rac": RAC()}
+SPECS = {"ra-oftc-paper": RAOFTC.section6(reading="paper"), "ra-oftc-implementable": RAOFTC.section6(reading="implementable"),
+         "rac": RAC.section6()}
 H = 1e-4                 # the plant's step in the user loop
 
 
@@ -92,7 +92,7 @@ def test_sampled_engine_is_the_user_loop(setup, name, method):
 
 def _fresh(setup, spec=None, method="euler"):
     plant, ref, _ = setup
-    spec = spec or RAOFTC()
+    spec = spec or RAOFTC.section6()
     c = Controller(spec, plant, ref, discretisation=method)
     x = plant.rest_state(np.zeros(2))
     c.reset(0.0, x[:2], x[2:4], **_velocities(spec, x))
@@ -103,7 +103,7 @@ def _fresh(setup, spec=None, method="euler"):
 @pytest.mark.parametrize("name", [*SPECS, "rac-h0-filter"])
 def test_each_discretisation_is_its_formula(setup, name, method):
     """One step from a perturbed state: xc_(k+1) from the continuous derivative, by the rule's formula."""
-    spec = SPECS.get(name) or RAC(h0dot="filter")
+    spec = SPECS.get(name) or RAC.section6(h0dot="filter")
     c, x = _fresh(setup, spec, method)
     rng = np.random.default_rng(7)
     q, th = x[:2] + rng.normal(size=2) * 1e-3, x[2:4] + rng.normal(size=2) * 1e-3
@@ -140,7 +140,7 @@ def test_each_discretisation_is_its_formula(setup, name, method):
 def test_zoh_filter_is_the_exact_solution(setup):
     """The zoh rule on (20) equals the matrix exponential of the filter with its input held."""
     from scipy.linalg import expm
-    c, x = _fresh(setup, RAOFTC(), "zoh")
+    c, x = _fresh(setup, RAOFTC.section6(), "zoh")
     q, th = x[:2] + 1e-3, x[2:4]
     Ts = 5e-4
     xc0 = c.state.copy()
@@ -157,7 +157,7 @@ def test_zoh_filter_is_the_exact_solution(setup):
 def test_online_reference_equals_bound_reference(setup):
     plant, ref, _ = setup
     bound, _ = _fresh(setup)
-    online = Controller(RAOFTC(), plant)                    # no reference bound
+    online = Controller(RAOFTC.section6(), plant)                    # no reference bound
     x = plant.rest_state(np.zeros(2))
     qd, qdd, qddd = ref(0.0)
     online.reset(0.0, x[:2], x[2:4], q_d=qd, q_d_dot=qdd, q_d_ddot=qddd)
@@ -175,7 +175,7 @@ def test_online_reference_equals_bound_reference(setup):
     with pytest.raises(ValueError, match="^q_d_ddot:"):
         online.step(1.0, q, th, 1e-4, q_d=qd, q_d_dot=qdd)
     # a reference fed online moves the torque: the law reads it
-    twin = Controller(RAOFTC(), plant)
+    twin = Controller(RAOFTC.section6(), plant)
     twin.reset(0.0, x[:2], x[2:4], q_d=ref(0.0)[0], q_d_dot=ref(0.0)[1], q_d_ddot=ref(0.0)[2])
     twin.set_state(online.state)
     a = online.step(0.005, q, th, 1e-4, q_d=qd, q_d_dot=qdd, q_d_ddot=qddd).copy()   # the next sample: t + dt
@@ -245,7 +245,7 @@ def test_bad_measurements_raise_and_change_nothing(setup, name):
 
 def test_step_before_reset_and_bad_reset(setup):
     plant, ref, _ = setup
-    c = Controller(RAOFTC(), plant, ref)
+    c = Controller(RAOFTC.section6(), plant, ref)
     x = plant.rest_state(np.zeros(2))
     with pytest.raises(ValueError, match="^step: call reset"):
         c.step(0.0, x[:2], x[2:4], 1e-4)
@@ -259,9 +259,9 @@ def test_step_before_reset_and_bad_reset(setup):
     u = c.reset(0.0, x[:2], x[2:4])
     np.testing.assert_array_equal(c.step(0.0, x[:2], x[2:4], 1e-4), u)   # the first step may be at reset's t
     with pytest.raises(ValueError, match="^discretisation: must be one of"):
-        Controller(RAOFTC(), plant, ref, discretisation="trapezoid")
+        Controller(RAOFTC.section6(), plant, ref, discretisation="trapezoid")
     with pytest.raises(ValueError, match="^qdot: RAC is full-state"):
-        Controller(RAC(), plant, ref).reset(0.0, x[:2], x[2:4])
+        Controller(RAC.section6(), plant, ref).reset(0.0, x[:2], x[2:4])
 
 
 def test_derivative_refuses_bad_state(setup):
@@ -317,7 +317,7 @@ assert numba.config.DISABLE_JIT
 from flexjoint import RAOFTC, RAC, Controller, FlexibleJointPlant, two_link, section6_reference
 plant = FlexibleJointPlant(two_link(), K=1e4)
 out = []
-for spec, method in ((RAOFTC(), "euler"), (RAOFTC(), "rk4-held"), (RAC(h0dot="filter"), "zoh")):
+for spec, method in ((RAOFTC.section6(), "euler"), (RAOFTC.section6(), "rk4-held"), (RAC.section6(h0dot="filter"), "zoh")):
     c = Controller(spec, plant, section6_reference(), discretisation=method)
     x = plant.rest_state(np.zeros(2))
     v = dict(qdot=x[4:6] + 0.01, thetadot=x[6:8]) if spec.full_state else {}
@@ -349,7 +349,7 @@ def test_step_without_the_jit_equals_compiled(tmp_path):
 def test_a_plain_callable_reference_equals_the_packaged_one(setup):
     plant, ref, _ = setup
     a, x = _fresh(setup)
-    b = Controller(RAOFTC(), plant, lambda t: ref(t))
+    b = Controller(RAOFTC.section6(), plant, lambda t: ref(t))
     np.testing.assert_array_equal(b.reset(0.0, x[:2], x[2:4]), a.u)
     for k in range(20):
         np.testing.assert_array_equal(a.step(k * 1e-4, x[:2] + 1e-5 * k, x[2:4], 1e-4).copy(),

@@ -31,7 +31,7 @@ def _spectral_radius_rk4(J, h):
 
 
 @pytest.mark.parametrize("k", [100.0, 1e4, 1e5])
-@pytest.mark.parametrize("spec", [RAOFTC(), RAC()], ids=["raoftc", "rac"])
+@pytest.mark.parametrize("spec", [RAOFTC.section6(), RAC.section6()], ids=["raoftc", "rac"])
 def test_boundary_is_where_the_linearised_rk4_map_stops_contracting(ref, dist, k, spec):
     plant = FlexibleJointPlant(two_link(), K=k)
     c = choose_dt(plant, spec, ref, dist)
@@ -56,9 +56,9 @@ def rk4_amplification_ok(lam, h):
 @pytest.mark.parametrize("k", [100.0, 1e4, 1e5])
 def test_user_dt_beyond_the_boundary_is_refused(ref, dist, k):
     plant = FlexibleJointPlant(two_link(), K=k)
-    c = choose_dt(plant, RAOFTC(), ref, dist)
+    c = choose_dt(plant, RAOFTC.section6(), ref, dist)
     with pytest.raises(ValueError) as ei:
-        simulate(plant, RAOFTC(), ref, dist, T=0.1, dt=1.05 * c.dt_stable)
+        simulate(plant, RAOFTC.section6(), ref, dist, T=0.1, dt=1.05 * c.dt_stable)
     msg = str(ei.value)
     assert msg.startswith("simulation.dt:") and "stability boundary" in msg
     assert f"use dt <= {c.dt_stable:.3g} s" in msg
@@ -68,9 +68,9 @@ def test_user_dt_beyond_the_boundary_is_refused(ref, dist, k):
 @pytest.mark.parametrize("k, dt_ref", [(1e4, 1e-5), (1e5, 5e-6)])
 def test_auto_dt_meets_the_accuracy_target(ref, dist, k, dt_ref):
     plant = FlexibleJointPlant(two_link(), K=k)
-    fine = simulate(plant, RAOFTC(), ref, dist, T=1.2, dt=dt_ref, record_every=2)
-    auto = simulate(plant, RAOFTC(), ref, dist, T=1.2)
-    assert auto.settings["simulation"]["dt"] == pytest.approx(choose_dt(plant, RAOFTC(), ref, dist, T=1.2).dt)
+    fine = simulate(plant, RAOFTC.section6(), ref, dist, T=1.2, dt=dt_ref, record_every=2)
+    auto = simulate(plant, RAOFTC.section6(), ref, dist, T=1.2)
+    assert auto.settings["simulation"]["dt"] == pytest.approx(choose_dt(plant, RAOFTC.section6(), ref, dist, T=1.2).dt)
     from scipy.interpolate import CubicSpline
     err = np.max(np.abs(auto.q - CubicSpline(fine.t, fine.q, axis=0)(auto.t)))   # at the run's own times
     assert err < 1e-6
@@ -81,7 +81,7 @@ def test_auto_dt_meets_the_accuracy_target(ref, dist, k, dt_ref):
 def test_absurd_gain_makes_the_default_step_unstable_and_is_refused(ref, dist):
     plant = FlexibleJointPlant(two_link(), K=1e4)
     with pytest.raises(ValueError, match=r"simulation.dt: 0.0001 s is beyond RK4's stability boundary"):
-        simulate(plant, RAOFTC(Ks=1e9), ref, dist, T=0.1, dt=1e-4)
+        simulate(plant, RAOFTC.section6(Ks=1e9), ref, dist, T=0.1, dt=1e-4)
 
 
 def test_frozen_time_eigenvalues_at_the_start_are_those_of_the_step_size_check(ref, dist):
@@ -89,7 +89,7 @@ def test_frozen_time_eigenvalues_at_the_start_are_those_of_the_step_size_check(r
     state (rest, controller reset) that the step-size check linearises: the two spectra agree."""
     from flexjoint.stability.floquet import frozen_time_eigenvalues
     plant = FlexibleJointPlant(two_link(), K=1e4)
-    spec = RAOFTC()
+    spec = RAOFTC.section6()
     (t0, lam), *_ = frozen_time_eigenvalues(plant, spec, ref, dist, T=0.05, dt=1e-4, times=[0.0, 0.05])
     J, _ = closed_loop_jacobian(plant, spec, ref, dist)
     assert t0 == 0.0

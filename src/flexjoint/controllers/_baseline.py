@@ -125,6 +125,7 @@ class BaselineSpec:
     _GAINS: tuple = ()
     _OPTIONS: tuple = ()
     _ALLOW_ZERO: tuple = ()
+    _TEXTBOOK: dict = {}
 
     name = "baseline"
     key = ""
@@ -144,13 +145,27 @@ class BaselineSpec:
         return []
 
     def validate(self, n: int, n_par: int) -> None:
+        from .design import unset
+        if unset(self):
+            from dataclasses import replace
+            return replace(self, **{k: 1.0 for k in unset(self)}).validate(n, n_par)
         self._gains(n)
         self._option_codes()
         self._extra(n)
 
+    @classmethod
+    def textbook(cls, **kw):
+        """The law with its textbook gains (``_TEXTBOOK``: docs/controllers.md, each law's 'Defaults
+        ("textbook")', designed for the paper's arm), ``kw`` replacing any field."""
+        return cls(**{**cls._TEXTBOOK, **kw})
+
     def kernel(self, plant) -> np.ndarray:
-        """Packed parameters for ``plant`` (the nominal model known to the law); layout: module docstring."""
+        """Packed parameters for ``plant`` (the nominal model known to the law); layout: module docstring.
+        Gains left None are set first by the law's design rule at q = 0 (controllers/design.py)."""
+        from .design import resolve, unset
         from .registry import get
+        if unset(self):
+            return resolve(self, plant).kernel(plant)
         rig = plant.rigid
         n, n_par, n_mc = rig.n, rig.n_par, len(rig.mc)
         gains = self._gains(n)

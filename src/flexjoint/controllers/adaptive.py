@@ -238,17 +238,24 @@ def spec_settings(spec) -> dict:
     return out
 
 
+#: section 6's gains, the same for both laws ('same value for the same parameters'): the paper scenario's, and
+#: RAOFTC.section6() / RAC.section6()
+SECTION6 = dict(Lambda=20.0, Ks=80.0, Gamma=1000.0, Gamma_d=20.0, KP=1.0, KD=0.01)
+
+
 @dataclass(frozen=True)
 class AdaptiveSpec:
-    """Fields shared by both laws (section 6: 'same value for the same parameters')."""
+    """Fields shared by both laws (section 6: 'same value for the same parameters').  A gain left None is set
+    by the law's design rule for the arm it is given (:func:`slow_design`, :func:`fast_design`;
+    docs/controllers.md, 'Design rules'); section 6's values are ``section6()``."""
 
-    Lambda: float | tuple = 20.0
-    Ks: float | tuple = 80.0
-    Gamma: float | tuple = 1000.0
-    Gamma_d: float | tuple = 20.0
+    Lambda: float | tuple | None = None
+    Ks: float | tuple | None = None
+    Gamma: float | tuple | None = None
+    Gamma_d: float | tuple | None = None
     a: float | tuple = 0.01          # leakage of (37)/(68): not given by the paper; our default 0.01 I
-    KP: float | tuple = 1.0
-    KD: float | tuple = 0.01
+    KP: float | tuple | None = None
+    KD: float | tuple | None = None
     P_hat0: tuple | None = None      # None: the plant's P (our default P_hat(0) = P)
     d_hat0: float | tuple = 0.0      # not given by the paper; ours: 0
 
@@ -257,7 +264,11 @@ class AdaptiveSpec:
     full_state = 0
 
     def validate(self, n: int, n_par: int) -> None:
-        """Raise ValueError naming the field for any bad value."""
+        """Raise ValueError naming the field for any bad value (a gain left to the design rule is not checked)."""
+        from .design import unset
+        if unset(self):
+            from dataclasses import replace
+            return replace(self, **{k: 1.0 for k in unset(self)}).validate(n, n_par)
         self._common(n, n_par)
         self._specific(n, n_par)
 
@@ -280,10 +291,14 @@ class AdaptiveSpec:
         raise NotImplementedError
 
     def kernel(self, plant) -> np.ndarray:
-        """Packed parameters for ``plant`` (a FlexibleJointPlant: the nominal model known to the law).
+        """Packed parameters for ``plant`` (a FlexibleJointPlant: the nominal model known to the law); gains left
+        None are set first by the law's design rule at q = 0 (controllers/design.py).
 
         Layout: :func:`law_layout_dims`; read it back with :func:`unpack_law`.
         """
+        from .design import resolve, unset
+        if unset(self):
+            return resolve(self, plant).kernel(plant)
         rig = plant.rigid
         n, n_par = rig.n, rig.n_par
         d = self._common(n, n_par)
@@ -423,7 +438,63 @@ def freeze(spec):
     return replace(spec, Gamma=1e300, Gamma_d=1e300)
 
 
-#: gains searched by `flexjoint tune` and their bounds (the section-6 values lie inside)
-TUNING_SPACE = {"controller.gains.Ks": (1.0, 1000.0), "controller.gains.Lambda": (2.0, 200.0),
-                "controller.gains.KP": (0.1, 10.0), "controller.gains.KD": (1e-3, 0.3),
-                "controller.gains.Gamma": (10.0, 1e5), "controller.gains.Gamma_d": (1.0, 1000.0)}
+# ---------------------------------------------------------------------------------------------------------
+# The design rule of both laws (docs/controllers.md, 'Design rules'); d is a controllers/design.DesignPoint
+# ---------------------------------------------------------------------------------------------------------
+#: damping ratio of the fast subsystem (58) that K_D sets (section 6's K_D = 0.01 is zeta = 1.1 on its arm)
+FAST_ZETA = 1.0
+#: K_P of (40) / (69) with constant gains: section 6's, dimensionless (u_f = K_P eta, eta a torque)
+FAST_KP = 1.0
+#: the filters (19)-(21) run FILTER_RATIO times above the fastest closed fast loop
+FILTER_RATIO = 3.0
+#: the adaptation's frequencies together stay below omega_s / ADAPT_RATIO
+ADAPT_RATIO = 3.0
+#: section 6's Gamma_d K_s (20 x 80): the robust bounds d_hat adapt as fast, relative to the slow gain
+GAMMA_D_KS = 1600.0
+
+
+def slow_design(d) -> dict:
+    """Lambda, K_s, Gamma, Gamma_d for the slow law of (28)-(37) / (66)-(68):
+
+    Lambda = omega_s;  K_s,i = omega_s (M_ii(q0) + J_i), so that (M + J) s' = -K_s s decays at omega_s    (DR7)
+    Gamma_j = r y_j^2 / (omega_s / ADAPT_RATIO)^2, y_j the motion's excitation of parameter j              (DR8)
+    (the trace of (M + J)^-1 Y Gamma^-1 Y^T, the adaptation's squared frequencies summed, is then
+    (omega_s / ADAPT_RATIO)^2; a parameter the motion does not excite gets 1e-3 of the largest Gamma)
+    Gamma_d = GAMMA_D_KS / min_i K_s,i (section 6's product)                                             (DR9)
+    """
+    ws = d.omega_s
+    Ks = ws * (d.m + d.J)                                                            # (DR7)
+    y2 = d.excitation
+    r = y2.size
+    G = r * y2 / (ws / ADAPT_RATIO) ** 2                                             # (DR8)
+    G = np.maximum(G, 1e-3 * float(G.max())) if float(G.max()) > 0 else np.full(r, 1.0)
+    return dict(Lambda=ws, Ks=Ks, Gamma=G, Gamma_d=GAMMA_D_KS / float(Ks.min()))     # (DR9)
+
+
+def fast_omega(d, KP: float = FAST_KP) -> np.ndarray:
+    """omega_n,i = sqrt(K_i / J_i (1 + K_P) + K_i (M^-1)_ii): the fast subsystem (15) with u_f = K_P eta (DR10)."""
+    return np.sqrt(np.maximum(d.K / d.J * (1.0 + KP) + d.K * d.m_inv, d.K * d.m_inv))   # K_P < -1: the link's own
+
+
+def fast_design(d, KP: float = FAST_KP) -> dict:
+    """K_P, K_D of (40) / (69), constant gains: from mu eta'' = -(J^-1 + M^-1) eta - J^-1 (K_P eta + K_D eta'),
+    K_D,i = 2 zeta omega_n,i J_i / K_i (damping ratio FAST_ZETA at omega_n of (DR10))                      (DR11)
+    and k_p, k_v of the computed form (40) that give the same fast loop at q0:
+    k_p = (K_P + 1 + J (M^-1)_ii) / (J mu),  k_v = K_D / (J mu),  mu = 1 / K                             (DR12)"""
+    wn = fast_omega(d, KP)
+    KD = 2.0 * FAST_ZETA * wn * d.J / d.K                                            # (DR11)
+    Jmu = d.J / d.K
+    return dict(KP=KP, KD=KD, kp=(KP + 1.0 + d.J * d.m_inv) / Jmu, kv=KD / Jmu)       # (DR12)
+
+
+def filter_design(d, KP: float = FAST_KP) -> float:
+    """A = B of the filters (19)-(21): FILTER_RATIO times the fastest omega_n of (DR10), within the sample rate
+    (DR3) (DR13)."""
+    return float(d.filter_rate(FILTER_RATIO * float(fast_omega(d, KP).max())))        # (DR13)
+
+
+#: gains searched by `flexjoint tune`, as factors on the design rule's gains (one space fits every arm; the
+#: section-6 gains lie inside on the paper's arm)
+TUNING_SPACE = {"controller.gains.Ks": (0.1, 10.0), "controller.gains.Lambda": (0.2, 5.0),
+                "controller.gains.KP": (0.1, 10.0), "controller.gains.KD": (0.1, 10.0),
+                "controller.gains.Gamma": (0.01, 100.0), "controller.gains.Gamma_d": (0.01, 100.0)}

@@ -50,17 +50,19 @@ class FeedbackLinearisation(bl.BaselineSpec):
     """Exact feedback linearisation of Spong's reduced model (Spong 1987), outer loop (F5), (F6).
 
     pole: p (rad/s), the four error poles at -p per joint.  reference_derivatives, ref_filter: how
-    q_d''' and q_d'''' are obtained.
+    q_d''' and q_d'''' are obtained.  Gains left None come from the design rule (:func:`design`);
+    ``FeedbackLinearisation.textbook()`` has the textbook ones.
     """
 
-    pole: float | tuple = 40.0
-    ref_filter: float | tuple = 1000.0
+    pole: float | tuple | None = None
+    ref_filter: float | tuple | None = None
     reference_derivatives: str = "filter"
 
     name = "FL"
     key = "feedback-linearisation"
     full_state = 1
     _GAINS = ("pole", "ref_filter")
+    _TEXTBOOK = dict(pole=40.0, ref_filter=1000.0)
     _OPTIONS = (("reference_derivatives", REF_DERIVATIVES),)
 
     is_simulation_only = False
@@ -135,12 +137,27 @@ def feedback_linearisation_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code
         w[wl.u + i * S] = lp[bo.J + i * S] * thdd + Ki * (w[mth + i * S] - w[mq + i * S])   # (F4)
 
 
+#: the reference filter's rate in units of the pole (1000 1/s at p = 40)
+REF_FILTER_RATIO = 25.0
+
+
+def design(spec, d) -> dict:
+    """The feedback linearisation's design rule (docs/controllers.md, 'Design rules'), d a
+    controllers/design.DesignPoint:
+
+        p = omega_s (DR2): the four error poles at the slow bandwidth, a fifth of the slowest joint frequency  (DR18)
+        ref_filter = REF_FILTER_RATIO p, within the sample rate (DR3)                                          (DR19)
+    """
+    p = d.omega_s                                                                     # (DR18)
+    return dict(pole=p, ref_filter=float(d.filter_rate(REF_FILTER_RATIO * p)))        # (DR19)
+
+
 LAW = register(Law(
     name="feedback-linearisation", title="FL", spec=FeedbackLinearisation, kernel=feedback_linearisation_kernel,
     writes_trig=True, state_size=state_size, packed_size=packed_size, signals=SIGNALS,
     initial_state=bl.reference_filter_initial_state, full_state=True,
     state_blocks=(("z3", lambda n, n_par: n), ("z4", lambda n, n_par: n)), freeze=lambda spec: spec,
-    conditions=None, filter_rates=bl.reference_filter_rates(1), code=bl.baseline_code,
-    tuning_space={"controller.gains.pole": (5.0, 300.0), "controller.gains.ref_filter": (100.0, 5000.0)},
+    conditions=None, filter_rates=bl.reference_filter_rates(1), code=bl.baseline_code, design=design,
+    tuning_space={"controller.gains.pole": (0.2, 5.0), "controller.gains.ref_filter": (0.1, 5.0)},
     description="exact feedback linearisation of Spong's reduced model, linear 4th-order outer loop",
     references="Spong (1987) ASME J. Dyn. Sys. Meas. Control 109; docs/controllers.md"))

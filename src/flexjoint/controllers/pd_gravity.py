@@ -36,6 +36,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from .._jit import njit
 from .._layout import work_layout
 from ..models.rigid import rigid_trig
@@ -56,12 +58,13 @@ class PDGravity(bl.BaselineSpec):
     KP_motor, KD_motor: the motor-side PD gains K_P, K_D (Nm/rad, Nm s/rad; a number for every joint or one per joint).
     compensation: ``constant`` G(q_d) (T2) or ``online`` G(q_bar(theta)) (D1), (D2) (regulation only).
     mode: ``regulation`` (T1)-(D2) or ``tracking`` (P1)-(P3).  iterations: fixed-point steps (D2).
+    Gains left None come from the design rule (:func:`design`); ``PDGravity.textbook()`` has the textbook ones.
     reference_derivatives, ref_filter: how q_d''', q_d'''' are obtained in the tracking form (P3).
     """
 
-    KP_motor: float | tuple = 2000.0
-    KD_motor: float | tuple = 50.0
-    ref_filter: float | tuple = 1000.0
+    KP_motor: float | tuple | None = None
+    KD_motor: float | tuple | None = None
+    ref_filter: float | tuple | None = None
     compensation: str = "constant"
     mode: str = "tracking"
     reference_derivatives: str = "filter"
@@ -71,6 +74,7 @@ class PDGravity(bl.BaselineSpec):
     key = "pd-gravity"
     full_state = 1
     _GAINS = ("KP_motor", "KD_motor", "ref_filter")
+    _TEXTBOOK = dict(KP_motor=2000.0, KD_motor=50.0, ref_filter=1000.0)
     _OPTIONS = (("compensation", COMPENSATIONS), ("mode", MODES), ("reference_derivatives", REF_DERIVATIVES))
 
     def _extra(self, n):
@@ -159,11 +163,30 @@ def pd_gravity_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind_, n_
         w[wl.u + i * S] = sig[S_pd + i * S] + sig[S_ff + i * S]                       # (T2), (D1), (P2)
 
 
+#: the motor loop's stiffness K_P as a fraction of the joint's K, and its damping ratio (docs/controllers.md)
+KP_FRACTION = 0.2
+MOTOR_ZETA = 0.7
+#: the reference filter's rate in units of the slow bandwidth omega_s: 25 omega_s (1000 1/s at omega_s = 40)
+REF_FILTER_RATIO = 25.0
+
+
+def design(spec, d) -> dict:
+    """PD+G's design rule (docs/controllers.md, 'Design rules'), d a controllers/design.DesignPoint.  The motor
+    loop with the link locked, J theta'' + K_D theta' + (K + K_P) theta, per joint:
+
+        K_P,i = KP_FRACTION K_i;  K_D,i = 2 MOTOR_ZETA sqrt((K_i + K_P,i) J_i)                               (DR14)
+        ref_filter = REF_FILTER_RATIO omega_s (DR2), within the sample rate (DR3)                               (DR15)
+    """
+    KP = KP_FRACTION * d.K                                                            # (DR14)
+    return dict(KP_motor=KP, KD_motor=2.0 * MOTOR_ZETA * np.sqrt((d.K + KP) * d.J),
+                ref_filter=float(d.filter_rate(REF_FILTER_RATIO * d.omega_s)))        # (DR15)
+
+
 LAW = register(Law(
     name="pd-gravity", title="PD+G", spec=PDGravity, kernel=pd_gravity_kernel, writes_trig=True, state_size=state_size,
     packed_size=packed_size, signals=SIGNALS, initial_state=bl.reference_filter_initial_state, full_state=True,
     state_blocks=(("z3", lambda n, n_par: n), ("z4", lambda n, n_par: n)), freeze=lambda spec: spec,
-    conditions=None, filter_rates=bl.reference_filter_rates(2), code=bl.baseline_code,
-    tuning_space={"controller.gains.KP_motor": (10.0, 1e5), "controller.gains.KD_motor": (0.1, 1000.0)},
+    conditions=None, filter_rates=bl.reference_filter_rates(2), code=bl.baseline_code, design=design,
+    tuning_space={"controller.gains.KP_motor": (0.05, 20.0), "controller.gains.KD_motor": (0.05, 20.0)},
     description="motor-side PD with gravity compensation (constant or on-line), regulation or tracking",
     references="Tomei (1991) IEEE TAC 36(10); De Luca, Siciliano, Zollo (2005) Automatica 41; docs/controllers.md"))

@@ -30,13 +30,20 @@ class RAC(AdaptiveSpec):
     Full-state: reads q' and theta' exactly.  M_hat in (66) is read as M_hat + J
     (as for the slow subsystem (9)).  h0dot: ``zero`` (default): eta' = -K (theta' - q');
     ``filter``: h0' from a differential filter (19)-(21) of bandwidth ``h0_filter``
-    (the continuous-time form of a backward difference; docs/fidelity.md, 'RAC readings').
+    (the continuous-time form of a backward difference; docs/fidelity.md, 'RAC readings').  Gains left None
+    come from the design rule (:func:`design`); ``RAC.section6()`` has section 6's.
     """
 
     regressor: str = "standard"
     h0dot: str = "zero"
-    h0_filter: float = 1000.0
+    h0_filter: float | tuple | None = None
     lambda_c: float = 1.0            # only used by regressor="improved"
+
+    @classmethod
+    def section6(cls, **kw) -> "RAC":
+        """Section 6's gains, the same as RA-OFTC's ('same value for the same parameters'), and h0_filter =
+        1000 1/s, with ``kw`` replacing any field."""
+        return cls(**{**ad.SECTION6, "h0_filter": 1000.0, **kw})
 
     name = "RAC"
     key = "rac"
@@ -155,10 +162,21 @@ def _conditions(plant, spec, q0):
     return rac_conditions(plant, spec, q0)
 
 
+def design(spec, d) -> dict:
+    """RAC's design rule (docs/controllers.md, 'Design rules'), d a controllers/design.DesignPoint: RA-OFTC's
+    slow and fast rules (adaptive.slow_design, adaptive.fast_design: RAC has the same slow subsystem and the
+    same fast loop (69), with measured velocities), and h0_filter = RA-OFTC's filter rate (DR13)."""
+    KP = ad.FAST_KP if spec.KP is None else float(np.max(np.atleast_1d(spec.KP)))
+    g = ad.slow_design(d)
+    f = ad.fast_design(d, KP)
+    g.update(KP=f["KP"], KD=f["KD"], h0_filter=ad.filter_design(d, KP))
+    return g
+
+
 LAW = register(Law(
     name="rac", title="RAC", spec=RAC, kernel=rac_kernel, writes_trig=True, state_size=ad.state_size,
     packed_size=ad.packed_size, signals=ad.SIGNALS, initial_state=rac_initial_state, full_state=True,
-    state_blocks=ad.STATE_BLOCKS, freeze=ad.freeze, conditions=_conditions,
+    state_blocks=ad.STATE_BLOCKS, freeze=ad.freeze, conditions=_conditions, design=design,
     tuning_space=dict(ad.TUNING_SPACE), filter_rates=_rac_rates, code=ad.law_code,
     description="the paper's full-state robust adaptive baseline",
     references="eqs. (66)-(69) of the paper; docs/fidelity.md"))

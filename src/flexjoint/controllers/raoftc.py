@@ -28,6 +28,10 @@ from .adaptive import (FAST_CONSTANT, FAST_GAINS, READING_PAPER, READINGS, REGRE
 from .registry import Law, register
 
 
+#: section 6's filter rates (19)-(21): A1 = B1 = A2 = B2 = 1000 I
+SECTION6_FILTERS = dict(A1=1000.0, B1=1000.0, A2=1000.0, B2=1000.0)
+
+
 @dataclass(frozen=True)
 class RAOFTC(AdaptiveSpec):
     """Robust adaptive output-feedback tracking controller, eqs. (33)-(41).
@@ -36,18 +40,19 @@ class RAOFTC(AdaptiveSpec):
     sigma in (36)) or ``paper`` (as printed: TRUE M in K and the oracle Gamma P_tilde
     in (36); simulation only). regressor: ``improved`` Y(q_r'' + lc s) or ``standard``
     Y(q_r'') in (36).  fast_gains: ``constant`` K_P, K_D (section 6) or ``computed``
-    from k_p, k_v and M_hat(q) by (40).
+    from k_p, k_v and M_hat(q) by (40).  Gains left None come from the design rule (:func:`design`);
+    ``RAOFTC.section6()`` has section 6's.
     """
 
     lambda_c: float = 1.0
     m1: float = math.pi / 2
     l1: float = 2.0
-    A1: float | tuple = 1000.0
-    B1: float | tuple = 1000.0
-    A2: float | tuple = 1000.0
-    B2: float | tuple = 1000.0
-    kp: float | tuple = 0.0
-    kv: float | tuple = 0.0
+    A1: float | tuple | None = None
+    B1: float | tuple | None = None
+    A2: float | tuple | None = None
+    B2: float | tuple | None = None
+    kp: float | tuple | None = None
+    kv: float | tuple | None = None
     fast_gains: str = "constant"
     reading: str = "implementable"
     regressor: str = "improved"
@@ -58,8 +63,20 @@ class RAOFTC(AdaptiveSpec):
     key = "ra-oftc"
     full_state = 0
 
+    @classmethod
+    def section6(cls, **kw) -> "RAOFTC":
+        """Section 6's gains (the paper scenario's: K_s = 80, Lambda = 20, K_P = 1, K_D = 0.01, A = B = 1000,
+        Gamma = 1000, Gamma_d = 20), with ``kw`` replacing any field."""
+        return cls(**{**ad.SECTION6, **SECTION6_FILTERS, "kp": 0.0, "kv": 0.0, **kw})
+
     def __post_init__(self):
+        if self.fast_gains != "computed":          # the constant gains (40) read K_P, K_D only: k_p, k_v unused
+            for f in ("kp", "kv"):
+                if getattr(self, f) is None:
+                    object.__setattr__(self, f, 0.0)
         for a, b, label in ((self.A1, self.B1, "A1/B1"), (self.A2, self.B2, "A2/B2")):
+            if a is None or b is None:
+                continue               # set by the design rule (A = B)
             try:
                 differ = not np.allclose(np.asarray(a, float), np.asarray(b, float))
             except (TypeError, ValueError):
@@ -202,12 +219,29 @@ def _conditions(plant, spec, q0):
     return raoftc_conditions(plant, spec, q0)
 
 
+def design(spec, d) -> dict:
+    """RA-OFTC's design rule (docs/controllers.md, 'Design rules'), d a controllers/design.DesignPoint:
+    the slow law of (28)-(37) by adaptive.slow_design (DR7)-(DR9), the fast law (40) by
+    adaptive.fast_design (DR10)-(DR12) at the given K_P (default 1, section 6's), and the filters (19)-(21)
+    by adaptive.filter_design (DR13): A1 = B1 = A2 = B2 = 3 omega_n,max of (DR10), within the sample rate
+    (DR3), so that v1 ~ e' and v2 ~ eta' of (38), (41) follow the fastest closed fast loop with a phase lag
+    of 18 degrees."""
+    KP = ad.FAST_KP if spec.KP is None else float(np.max(np.atleast_1d(spec.KP)))
+    g = ad.slow_design(d)
+    g.update(ad.fast_design(d, KP))
+    A = ad.filter_design(d, KP)
+    g.update(A1=A, B1=A, A2=A, B2=A)                                               # (DR13)
+    if spec.fast_gains != "computed":
+        g.update(kp=0.0, kv=0.0)                 # the constant gains (40) read K_P, K_D only
+    return g
+
+
 LAW = register(Law(
     name="ra-oftc", title="RA-OFTC", spec=RAOFTC, kernel=raoftc_kernel, writes_trig=True, state_size=ad.state_size,
     packed_size=ad.packed_size, signals=ad.SIGNALS, initial_state=raoftc_initial_state, full_state=False,
-    state_blocks=ad.STATE_BLOCKS, freeze=ad.freeze, conditions=_conditions,
+    state_blocks=ad.STATE_BLOCKS, freeze=ad.freeze, conditions=_conditions, design=design,
     tuning_space={**{k: v for k, v in list(ad.TUNING_SPACE.items())[:4]},
-                  "controller.gains.A1|controller.gains.B1|controller.gains.A2|controller.gains.B2": (50.0, 5000.0),
+                  "controller.gains.A1|controller.gains.B1|controller.gains.A2|controller.gains.B2": (0.05, 5.0),
                   **{k: v for k, v in list(ad.TUNING_SPACE.items())[4:]}}, filter_rates=ad.filter_rates, code=ad.law_code,
     description="the paper's robust adaptive output-feedback tracking controller, positions only",
     references="eqs. (33)-(41) of the paper; docs/fidelity.md"))

@@ -58,6 +58,8 @@ class Law:
                                   # input that is not a feedback law (controllers/open_loop.py), reached by get()
     on_grid: Callable | None = None   # (spec, stage times, sampled) -> spec for one run of simulate(): a law whose
                                       # parameters depend on the run's time grid (a tabulated u(t)), or None
+    design: Callable | None = None    # (spec, controllers.design.DesignPoint) -> {field: value}: the design rule that
+                                      # sets every gain left None from the arm it is given (docs/controllers.md)
     description: str = ""
     references: str = ""
     id: int = field(default=0)

@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 from numba.extending import register_jitable
 
 from .._jit import njit
@@ -45,18 +46,20 @@ class SpongComposite(bl.BaselineSpec):
     """Composite control (Spong, Khorasani, Kokotovic 1987): rigid computed torque (S1) + fast damping (S2).
 
     KP_slow, KD_slow: the slow PD gains K_P, K_D of (S1) (1/s^2, 1/s); Kv_fast: the fast damping K_v of
-    (S2), in the singular-perturbation scale (u_f = -K_v sqrt(K) (theta' - q')).
+    (S2), in the singular-perturbation scale (u_f = -K_v sqrt(K) (theta' - q')).  Gains left None come from
+    the design rule (:func:`design`); ``SpongComposite.textbook()`` has the textbook ones.
     """
 
-    KP_slow: float | tuple = 400.0
-    KD_slow: float | tuple = 40.0
-    Kv_fast: float | tuple = 0.45
+    KP_slow: float | tuple | None = None
+    KD_slow: float | tuple | None = None
+    Kv_fast: float | tuple | None = None
 
     name = "Composite"
     key = "spong-composite"
     full_state = 1
     _GAINS = ("KP_slow", "KD_slow", "Kv_fast")
     _ALLOW_ZERO = ("Kv_fast",)
+    _TEXTBOOK = dict(KP_slow=400.0, KD_slow=40.0, Kv_fast=0.45)
 
     is_simulation_only = False
 
@@ -108,13 +111,29 @@ def spong_composite_kernel(lp, xc, xco, dxc, dxo, sig, so, w, l, S_, code_, kind
         w[wl.u + i * S] = sig[S_us + i * S] + sig[S_uf + i * S]                       # (S3)
 
 
+#: the boundary layer's damping ratio that K_v sets (docs/controllers.md)
+FAST_ZETA = 0.7
+
+
+def design(spec, d) -> dict:
+    """The composite law's design rule (docs/controllers.md, 'Design rules'), d a controllers/design.DesignPoint:
+
+        K_P = omega_s^2,  K_D = 2 omega_s: e'' + K_D e' + K_P e = 0 critically damped at omega_s (DR2)        (DR16)
+        K_v,i = 2 FAST_ZETA J_i sqrt(1/J_i + (M^-1)_ii(q0)): the boundary layer
+        d^2 z/dtau^2 = -(J^-1 + M^-1) z - J^-1 K_v dz/dtau at damping ratio FAST_ZETA, per joint            (DR17)
+    """
+    w = d.omega_s
+    return dict(KP_slow=w * w, KD_slow=2.0 * w,                                          # (DR16)
+                Kv_fast=2.0 * FAST_ZETA * d.J * np.sqrt(1.0 / d.J + d.m_inv))            # (DR17)
+
+
 LAW = register(Law(
     name="spong-composite", title="Composite", spec=SpongComposite, kernel=spong_composite_kernel,
     state_size=state_size, packed_size=packed_size, signals=SIGNALS, initial_state=bl.no_initial_state,
     writes_trig=True,
     full_state=True, state_blocks=(), freeze=lambda spec: spec, conditions=None, filter_rates=None,
-    code=bl.baseline_code,
-    tuning_space={"controller.gains.KP_slow": (10.0, 1e5), "controller.gains.KD_slow": (1.0, 1000.0),
-                  "controller.gains.Kv_fast": (0.01, 10.0)},
+    code=bl.baseline_code, design=design,
+    tuning_space={"controller.gains.KP_slow": (0.05, 20.0), "controller.gains.KD_slow": (0.05, 20.0),
+                  "controller.gains.Kv_fast": (0.02, 20.0)},
     description="Spong's composite control: rigid computed torque on M + J plus fast damping of theta' - q'",
     references="Spong, Khorasani, Kokotovic (1987) IEEE J. Robotics and Automation 3(4); docs/controllers.md"))

@@ -83,13 +83,16 @@ class PaperScenario:
                         ("metrics.band_frac", self.metrics.band_frac), ("metrics.t_dist_on", self.metrics.t_dist_on),
                         ("metrics.t_dist_off", self.metrics.t_dist_off)):
             d = set_path(d, path, v)
-        from ..studies.sweep import _for_controller
+        from .schema import switch_law
         d = set_path(d, "controller.kind", "ra-oftc")
         d = set_path(d, "controller.reading", reading)
         d = set_path(d, "controller.filter_init", self.filter_init)
-        # another law keeps the shared gains and takes its own defaults for its choices (RAC: the standard
-        # regressor of (68)); see studies/sweep.py::_for_controller
-        return _for_controller(d, controller)
+        # RAC keeps the gains it shares with RA-OFTC (section 6: 'same value for the same parameters') and takes
+        # its own defaults for its choices (the standard regressor of (68)); see schema.py::switch_law
+        d = switch_law(d, controller)[0]
+        if controller == "rac":
+            d = set_path(d, "controller.h0_filter", 1000.0)     # section 6's filter rate (used by h0dot = 'filter')
+        return d
 
     def scenario(self, controller: str = "ra-oftc", reading: str | None = "implementable"):
         from .schema import build

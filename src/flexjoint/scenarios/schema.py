@@ -919,7 +919,12 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
                 nominal = _rep(plant, rigid=nrig, J=nrig.J,
                                K=tuple(_vec("controller.nominal.stiffness", nm.stiffness, n))
                                if nm.stiffness is not None else plant.K)
-            spec.kernel(nominal or plant)   # validates every gain, naming controller.gains.*
+            from ..controllers.design import unset
+            law_plant = nominal or plant
+            if unset(spec) and hasattr(spec, "validate"):
+                spec.validate(law_plant.n, law_plant.rigid.n_par)   # the gains given; the rule's come below
+            else:
+                spec.kernel(law_plant)      # validates every gain, naming controller.gains.*
 
     # initial state
     ini = m.initial
@@ -942,6 +947,12 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
 
     s = m.simulation
     T_ok = s.T > 0
+    with bad.section():             # the gains left to the law's design rule: at the start pose, along the reference
+        if spec is not None and plant is not None and x0 is not None and ref is not None and T_ok:
+            from ..controllers.design import resolve, unset
+            if unset(spec):
+                spec = resolve(spec, nominal or plant, x0=x0, reference=ref, T=s.T, control_rate=s.control_rate)
+                spec.kernel(nominal or plant)
     with bad.section():
         if not T_ok:
             raise ScenarioError(f"simulation.T: must be positive, got {s.T:g}")
@@ -1120,3 +1131,80 @@ def set_path(data: dict, path: str, value) -> dict:
         cur = cur.setdefault(p, {})
     cur[parts[-1]] = value
     return out
+
+
+def _owner(cls, name: str):
+    """The class of ``cls``'s MRO that declares the dataclass field ``name`` (where the parameter is defined)."""
+    for klass in cls.__mro__:
+        if name in vars(klass).get("__annotations__", {}):
+            return klass
+    return None
+
+
+def switch_law(data: dict, kind: str) -> tuple[dict, list, list]:
+    """The scenario ``data`` run by the registered law ``kind`` instead of its own: (data, kept, dropped).
+
+    A law only ever gets its own gains: a gain or number of the scenario's law is kept only where both laws
+    declare it in a common parent of their parameter dataclasses (RA-OFTC's and RAC's AdaptiveSpec: section 6's
+    'same value for the same parameters'); a gain that only shares a name (another law's KP) is dropped, and so
+    is every string option (reading, regressor, ...: the new law takes its own defaults).  The law's nominal
+    model stays.  kept and dropped name the keys, for the one line the commands print (:func:`switch_note`)."""
+    from dataclasses import fields
+
+    from ..controllers.registry import get
+    c_old = data.get("controller", {}) if isinstance(data.get("controller", {}), dict) else {}
+    old_kind = c_old.get("kind", "ra-oftc")
+    if old_kind == kind:
+        return set_path(data, "controller.kind", kind), [], []
+    new = get(kind)
+    try:
+        old_spec = get(old_kind).spec
+    except ValueError:
+        old_spec = None
+    new_fields = {f.name for f in fields(new.spec)}
+
+    def shared(name):
+        if name not in new_fields or old_spec is None or name not in {f.name for f in fields(old_spec)}:
+            return False
+        a, b = _owner(old_spec, name), _owner(new.spec, name)
+        return a is not None and a is b
+
+    out = set_path(data, "controller.kind", kind)
+    c = out["controller"]
+    kept, dropped = [], []
+    for k in list(c):
+        if k in ("kind", "nominal", "gains"):
+            continue
+        v = c[k]
+        if k in ("P_hat0", "P_hat0_scale"):
+            keep = "P_hat0" in new_fields and (old_spec is None or "P_hat0" in {f.name for f in fields(old_spec)})
+        else:
+            keep = not isinstance(v, str) and shared(k)
+        (kept if keep else dropped).append(k)
+        if not keep:
+            c.pop(k)
+    gains = c.get("gains", {})
+    if isinstance(gains, dict):
+        for k in list(gains):
+            if shared(k):
+                kept.append(f"gains.{k}")
+            else:
+                dropped.append(f"gains.{k}")
+                gains.pop(k)
+    return out, kept, dropped
+
+
+def switch_note(old_kind: str, kind: str, kept, dropped) -> str:
+    """The one line that says what switching the law from ``old_kind`` to ``kind`` kept and dropped."""
+    from ..controllers.registry import get
+    new, old = get(kind).title, old_kind
+    try:
+        old = get(old_kind).title
+    except ValueError:
+        pass
+    line = f"controller.kind = {kind!r}: {new} replaces {old}"
+    if dropped:
+        line += f"; dropped {old}'s own {', '.join(dropped)}"
+    if kept:
+        line += f"; kept the gains both laws share ({', '.join(kept)})"
+    return line + f"; {new} sets the rest by its design rule (docs/controllers.md)"

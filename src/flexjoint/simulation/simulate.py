@@ -101,6 +101,15 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
         raise ArgumentTypeError(f"disturbance: must be a Disturbance or None, got {type(disturbance).__name__}")
     if not isinstance(physics, str):
         raise ArgumentTypeError(f"physics: must be 'ours' or 'mujoco', got {type(physics).__name__} {physics!r}")
+    from ..controllers.design import resolve, unset
+    n = plant.n
+    if unset(controller):        # gains left to the law's design rule: at the start pose, along the reference
+        xs = None if x0 is None else np.asarray(x0, float)[:plant.state_size]
+        if xs is not None and (xs.shape != (plant.state_size,) or not np.all(np.isfinite(xs))):
+            xs = None                # refused below, in its own words
+        controller = resolve(controller, nominal or plant, x0=plant.rest_state(np.zeros(n)) if xs is None else xs,
+                             reference=reference if getattr(reference, "n", n) == n else None, T=T,
+                             control_rate=control_rate or (None if sampled is None else sampled.rate))
     if physics != "ours" or control_rate is not None:
         from .mujoco_plant import simulate_physics
         return simulate_physics(physics, control_rate, plant, controller, reference, disturbance, T=T, dt=dt, x0=x0,
