@@ -19,10 +19,12 @@ Per joint i (0-based; Pinocchio's joint i + 1) the model keeps:
 - ``gravity``: the gravity vector in the base frame, (0, 0, -g) for a URDF
   (z up).
 
-Only revolute joints are accepted for now: a continuous (unbounded), prismatic,
-planar, floating or other joint is refused with a one-line ValueError that
-names it; joints named in ``locked`` are first removed by
-``pin.buildReducedModel`` at q = 0 (their bodies merged into their parents).
+Revolute joints are accepted, and continuous (unbounded revolute) ones as revolute joints without position
+limits: Pinocchio's (cos q, sin q) configuration of a continuous joint is mapped to its angle q (its limits
+become -inf, inf), so every joint has one coordinate, its angle, in the kernels and the engines.  A
+prismatic, planar, floating or other joint is refused with a one-line ValueError that names it; joints named
+in ``locked`` are first removed by ``pin.buildReducedModel`` at the neutral configuration (their bodies merged
+into their parents).  :func:`pinocchio_configuration` maps angles back to Pinocchio's configuration.
 
 An MJCF file (MuJoCo's format) is read the same way, by ``pin.buildModelFromMJCF``
 (:func:`load_mjcf`); its joints' armature, damping, friction, springs and limits are
@@ -47,11 +49,16 @@ from .ndof import (ndof_C, ndof_Cv, ndof_CvG, ndof_G, ndof_id, ndof_M, ndof_mc_s
 
 #: Pinocchio joint models accepted (revolute about a fixed axis of the joint frame)
 _REVOLUTE = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0),
-             "JointModelRevoluteUnaligned": None}
+             "JointModelRevoluteUnaligned": None,
+             # continuous (unbounded) revolute joints: configuration (cos q, sin q), one velocity
+             "JointModelRUBX": (1.0, 0.0, 0.0), "JointModelRUBY": (0.0, 1.0, 0.0), "JointModelRUBZ": (0.0, 0.0, 1.0),
+             "JointModelRevoluteUnboundedUnaligned": None}
+#: the continuous ones among them
+_UNBOUNDED = ("JointModelRUBX", "JointModelRUBY", "JointModelRUBZ", "JointModelRevoluteUnboundedUnaligned")
 
 
 #: Pinocchio joint families by name prefix, for a model that did not come from a URDF
-_PIN_KINDS = {"RUB": "continuous (unbounded revolute)", "PlanarUnaligned": "planar", "Planar": "planar",
+_PIN_KINDS = {"PlanarUnaligned": "planar", "Planar": "planar",
               "P": "prismatic", "FreeFlyer": "floating", "Spherical": "spherical", "Translation": "translation",
               "Composite": "composite", "Mimic": "mimic"}
 
@@ -264,7 +271,7 @@ class ArmModel:
         n = model.njoints - 1
         if n < 1:
             raise ValueError(f"{name or model.name}: the model has no joints")
-        parents, rots, trans, axes, pi = [], [], [], [], []
+        parents, rots, trans, axes, pi, lower, upper = [], [], [], [], [], [], []
         for j in range(1, model.njoints):
             jm = model.joints[j]
             kind = jm.shortname()
@@ -272,14 +279,20 @@ class ArmModel:
                 utype = (urdf_types or {}).get(names[j])
                 what = (f'a {utype} joint (URDF type="{utype}")' if utype else
                         f"a {_PIN_KINDS.get(_pin_family(kind), kind)} joint (Pinocchio's {kind})")
-                raise ValueError(f"joint {names[j]!r} is {what}: only revolute joints are supported; "
+                raise ValueError(f"joint {names[j]!r} is {what}: only revolute and continuous joints are supported; "
                                  f"lock it (locked=) or change the URDF")
             axis = _REVOLUTE[kind]
             if axis is None:
                 axis = tuple(float(x) for x in np.asarray(jm.extract().axis).ravel())
                 axis = tuple(float(x) for x in np.asarray(axis) / np.linalg.norm(axis))
-            if jm.idx_q != j - 1 or jm.idx_v != j - 1:
-                raise ValueError(f"joint {names[j]!r}: unexpected configuration index {jm.idx_q}")
+            if jm.idx_v != j - 1:
+                raise ValueError(f"joint {names[j]!r}: unexpected velocity index {jm.idx_v}")
+            if kind in _UNBOUNDED:                     # (cos q, sin q): the angle is unbounded
+                lower.append(-np.inf)
+                upper.append(np.inf)
+            else:
+                lower.append(float(model.lowerPositionLimit[jm.idx_q]))
+                upper.append(float(model.upperPositionLimit[jm.idx_q]))
             M = model.jointPlacements[j]
             parents.append(int(model.parents[j]) - 1)
             rots.append(tuple(float(x) for x in np.asarray(M.rotation).ravel()))
@@ -294,13 +307,28 @@ class ArmModel:
             return tuple(float(v) for v in np.asarray(x).ravel())
 
         arm = cls(name or str(model.name), n, tuple(names[1:]), tuple(parents), tuple(rots), tuple(trans),
-                  tuple(axes), tuple(pi), g, lim(model.lowerPositionLimit), lim(model.upperPositionLimit),
+                  tuple(axes), tuple(pi), g, tuple(lower), tuple(upper),
                   lim(model.velocityLimit), lim(model.effortLimit), tuple(source))
         _compile_beside()
         return arm
 
 
 _HELPER = []       # [the helper's Popen or None] once this process has looked at the cache (once is enough)
+
+
+def pinocchio_configuration(model, q) -> np.ndarray:
+    """Pinocchio's configuration vector of ``model`` at the joint angles ``q`` (one per joint, as ArmModel
+    holds them): q_i for a revolute joint, (cos q_i, sin q_i) for a continuous one."""
+    q = np.asarray(q, float)
+    out = np.zeros(model.nq)
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        if jm.shortname() in _UNBOUNDED:
+            out[jm.idx_q] = np.cos(q[jm.idx_v])
+            out[jm.idx_q + 1] = np.sin(q[jm.idx_v])
+        else:
+            out[jm.idx_q] = q[jm.idx_v]
+    return out
 
 
 def _compile_beside():
