@@ -4,7 +4,7 @@ The section-6 reference is periodic (0.2 s).  We run the closed loop to its
 steady state, freeze the adaptive estimates (P_hat, d_hat: infinite adaptation
 gains, so their derivatives vanish), and linearise the period map
 x(t0) -> x(t0 + period) of the remaining states (plant q, theta, q', theta' and
-the filter states y1, y2) by central differences.  Its eigenvalues are the
+the filter states y1, y2) by forward differences (one period map per state).  Its eigenvalues are the
 Floquet multipliers; the periodic orbit is locally exponentially stable when
 all lie inside the unit circle.
 
@@ -19,24 +19,33 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def monodromy(period_map, x_star, idx=None, eps: float = 1e-6) -> np.ndarray:
-    """Central-difference Jacobian of ``period_map`` at ``x_star`` on the coordinates ``idx``."""
+def monodromy(period_map, x_star, idx=None, eps: float = 1e-6, scheme: str = "central", f0=None) -> np.ndarray:
+    """Jacobian of ``period_map`` at ``x_star`` on the coordinates ``idx``, by central differences (2 maps per
+    coordinate) or forward ones (``scheme = "forward"``: 1 map per coordinate, and ``f0`` = period_map(x_star)
+    when it is known).  With eps = 1e-6 the two agree to about 1e-6 relative on the closed loops here (the
+    paper scenario's largest multiplier: 0.0794782 forward, 0.0794781 central)."""
     x_star = np.asarray(x_star, float)
     idx = np.arange(x_star.size) if idx is None else np.asarray(idx)
     M = np.zeros((idx.size, idx.size))
+    if scheme == "forward" and f0 is None:
+        f0 = np.asarray(period_map(x_star))
     for c, j in enumerate(idx):
         h = eps * max(1.0, abs(x_star[j]))
         xp = x_star.copy()
         xp[j] += h
+        if scheme == "forward":
+            M[:, c] = (np.asarray(period_map(xp))[idx] - np.asarray(f0)[idx]) / h
+            continue
         xm = x_star.copy()
         xm[j] -= h
         M[:, c] = (np.asarray(period_map(xp))[idx] - np.asarray(period_map(xm))[idx]) / (2 * h)
     return M
 
 
-def floquet_multipliers(period_map, x_star, idx=None, eps: float = 1e-6) -> np.ndarray:
+def floquet_multipliers(period_map, x_star, idx=None, eps: float = 1e-6, scheme: str = "central",
+                        f0=None) -> np.ndarray:
     """Eigenvalues of the monodromy matrix, largest modulus first."""
-    mu = np.linalg.eigvals(monodromy(period_map, x_star, idx, eps))
+    mu = np.linalg.eigvals(monodromy(period_map, x_star, idx, eps, scheme, f0))
     return mu[np.argsort(-np.abs(mu))]
 
 
@@ -76,10 +85,13 @@ def reference_period(reference) -> float | None:
     return float(2 * np.pi / w0)
 
 
-def closed_loop_floquet(plant, controller, reference, *, settle: float = 3.0, dt: float = 1e-4,
-                        eps: float = 1e-6, x_star=None) -> FloquetResult:
+def closed_loop_floquet(plant, controller, reference, *, settle: float = 3.0, dt: float | None = 1e-4,
+                        eps: float = 1e-6, x_star=None, x0=None, nominal=None) -> FloquetResult:
     """Floquet multipliers of the closed loop along the steady periodic response (no disturbance).
 
+    ``x0``: the plant state the loop settles from (q, theta, q', theta'; a scenario's initial state, so that
+    the test sees the orbit the run reaches), default simulate's (at rest, q = 0).  ``nominal``: the model the
+    law is built from, as in simulate.  ``dt``: the RK4 step (None: the run's automatic one).
     ``x_star``: linearise about this full state (plant + controller) instead of
     settling first, e.g. the steady state of other gains, to examine a loop
     that would not settle.
@@ -93,9 +105,17 @@ def closed_loop_floquet(plant, controller, reference, *, settle: float = 3.0, dt
     T_settle = max(1, round(settle / period)) * period
     quiet = Disturbance(n=n)
     from ..simulation.result import DivergenceError
+    from ..controllers.design import resolve
+    controller = resolve(controller, nominal or plant, x0=plant.rest_state(np.zeros(n)) if x0 is None else x0,
+                         reference=reference, T=T_settle)
+    if dt is None:                # one automatic step for every period map: central differences need one grid
+        from ..simulation.stepsize import choose_dt
+        dt = choose_dt(plant, controller, reference, quiet, T=T_settle, nominal=nominal,
+                       x0=None if x0 is None else np.asarray(x0, float)[:plant.state_size]).dt
     if x_star is None:
         try:
-            r = simulate(plant, controller, reference, quiet, T=T_settle, dt=dt, record_every=10 ** 9)
+            r = simulate(plant, controller, reference, quiet, T=T_settle, dt=dt, record_every=10 ** 9, x0=x0,
+                         nominal=nominal)
         except DivergenceError as exc:
             return FloquetResult(np.array([]), period, np.array([]), float("nan"), diverged_at=exc.t)
         x_star = r.x[-1].copy()
@@ -107,34 +127,39 @@ def closed_loop_floquet(plant, controller, reference, *, settle: float = 3.0, dt
                          "which the Floquet test needs")
     frozen = law.freeze(controller)
     # the periodic part of the state: the plant and the law's filter states (its adaptive estimates are frozen)
-    rates = law.rates(controller.kernel(plant))
+    rates = law.rates(controller.kernel(nominal or plant))
     npl = plant.state_size
     idx = np.r_[np.arange(npl), npl + np.flatnonzero(rates > 0)]
 
     def period_map(x):
         try:
-            return simulate(plant, frozen, reference, quiet, T=period, dt=dt, x0=x, record_every=10 ** 9).x[-1]
+            return simulate(plant, frozen, reference, quiet, T=period, dt=dt, x0=x, record_every=10 ** 9,
+                            nominal=nominal).x[-1]
         except DivergenceError:
             return np.full(x.size, np.inf)
 
-    residual = float(np.max(np.abs(period_map(x_star)[idx] - x_star[idx])))
+    f0 = period_map(x_star)
+    residual = float(np.max(np.abs(f0[idx] - x_star[idx])))
     if not np.isfinite(residual):
         return FloquetResult(np.array([]), period, x_star, residual, diverged_at=period)
-    mu = floquet_multipliers(period_map, x_star, idx, eps)
+    mu = floquet_multipliers(period_map, x_star, idx, eps, "forward", f0)        # one map per coordinate
     return FloquetResult(mu, period, x_star, residual)
 
 
 def frozen_time_eigenvalues(plant, controller, reference, disturbance=None, *, T: float = 3.0, dt=None,
-                            times=None) -> list[tuple[float, np.ndarray]]:
-    """Eigenvalues of the closed-loop Jacobian at instants of a run (a heuristic, not a proof)."""
+                            times=None, x0=None, nominal=None) -> list[tuple[float, np.ndarray]]:
+    """Eigenvalues of the closed-loop Jacobian at instants of a run from ``x0`` (a heuristic, not a proof)."""
     from .._jit import py
     from .._layout import work_layout
     from ..simulation.engine import rhs_evaluator
     from ..simulation.simulate import simulate
     from ..simulation.stepsize import central_jacobian
-    r = simulate(plant, controller, reference, disturbance, T=T, dt=dt)
+    from ..controllers.design import resolve
+    controller = resolve(controller, nominal or plant, x0=plant.rest_state(np.zeros(plant.n)) if x0 is None else x0,
+                         reference=reference, T=T)
+    r = simulate(plant, controller, reference, disturbance, T=T, dt=dt, x0=x0, nominal=nominal)
     times = np.linspace(0.0, T, 7) if times is None else np.asarray(times, float)
-    pp, lp, rp = plant.kernel(), controller.kernel(plant), reference.kernel()
+    pp, lp, rp = plant.kernel(), controller.kernel(nominal or plant), reference.kernel()
     from ..simulation.disturbance import Disturbance
     _, levels, dp = (disturbance or Disturbance(n=plant.n)).kernel(T)
     wl = py(work_layout)(plant.rigid.kind, plant.n, int(lp[4]), int(lp[5]))

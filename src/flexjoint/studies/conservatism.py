@@ -29,7 +29,7 @@ def evaluate_point(data, T: float = 3.0) -> dict:
     except ScenarioError as exc:
         return {"error": str(exc)}
     conds = paper_conditions(sc.plant, sc.controller, sc.x0[:sc.plant.n])
-    fr = closed_loop_floquet(sc.plant, sc.controller, sc.reference)
+    fr = closed_loop_floquet(sc.plant, sc.controller, sc.reference, x0=sc.x0, nominal=sc.nominal)
     row = {"paper_conditions": all(c.passed for c in conds),
            "floquet_max": fr.max_modulus, "floquet_stable": fr.stable, "error": ""}
     try:
