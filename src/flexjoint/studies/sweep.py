@@ -175,26 +175,10 @@ def load_sweep(path) -> SweepSpec:
 
 
 def _for_controller(data: dict, kind: str) -> dict:
-    """The scenario with controller ``kind`` (a registered law): the gains and numbers that the law shares
-    are kept (section 6: 'same value for the same parameters'), its choices (strings such as reading or
-    regressor) are reset to the law's defaults, and what the law does not have is dropped."""
-    from dataclasses import fields
-
-    from ..controllers.registry import get
-    if data.get("controller", {}).get("kind", "ra-oftc") == kind:
-        return set_path(data, "controller.kind", kind)
-    data = set_path(data, "controller.kind", kind)
-    allowed = {f.name for f in fields(get(kind).spec)}
-    c = data["controller"]
-    for k in list(c):
-        if k in ("kind", "nominal", "gains", "P_hat0", "P_hat0_scale"):
-            continue
-        if k not in allowed or isinstance(c[k], str):
-            c.pop(k)
-    for k in list(c.get("gains", {})):
-        if k not in allowed:
-            c["gains"].pop(k)
-    return data
+    """The scenario with controller ``kind`` (a registered law), its own gains only
+    (scenarios/schema.py::switch_law: the gains the two laws share by definition are kept, the rest dropped)."""
+    from ..scenarios.schema import switch_law
+    return switch_law(data, kind)[0]
 
 
 def count_points(spec: SweepSpec) -> int:
@@ -207,17 +191,25 @@ def count_points(spec: SweepSpec) -> int:
 
 def _fixed_base(spec: SweepSpec) -> dict:
     base = spec.base
-    for k, v in spec.fixed.items():
+    for k, v in sorted(spec.fixed.items(), key=lambda kv: "controller.kind" not in _keys(kv[0])):
         for kk in _keys(k):
-            base = set_path(base, kk, v)
+            base = _set(base, kk, v)
     return base
+
+
+def _set(data: dict, key: str, v) -> dict:
+    """data with ``key`` set to ``v``; controller.kind switches the law with its own gains (switch_law)."""
+    if key == "controller.kind" and isinstance(v, str):
+        from ..scenarios.schema import switch_law
+        return switch_law(data, v)[0]
+    return set_path(data, key, v)
 
 
 def _point(base: dict, pt: dict, c) -> dict:
     data = base
-    for k, v in pt.items():
+    for k, v in sorted(pt.items(), key=lambda kv: "controller.kind" not in _keys(kv[0])):   # the law first
         for kk in _keys(k):          # linked keys: "a|b" sets both to the same value
-            data = set_path(data, kk, v)
+            data = _set(data, kk, v)
     if c is not None:
         data = _for_controller(data, c)
     params = dict(pt)
@@ -318,7 +310,7 @@ def validate(spec: SweepSpec, dt: float | None = None, limit: int = 400) -> int:
             budget -= 1
             data = base
             for kk in _keys(k):
-                data = set_path(data, kk, v)
+                data = _set(data, kk, v)
             if c0 is not None:
                 data = _for_controller(data, c0)
             shown = json.dumps(v) if not isinstance(v, float) else f"{v:g}"
@@ -362,9 +354,9 @@ def _run_chunk(points, base_dir, dt_override=None):
                            nominal=sc.nominal).dt
             dt = float(np.floor(dt / 10 ** np.floor(np.log10(dt) - 2)) * 10 ** np.floor(np.log10(dt) - 2))
         key = (s.T, tuple(sc.disturbance.edges(s.T)), tuple(t for t, _ in sc.plant_changes),
-               sc.model.metrics.model_dump_json(), dt)
+               sc.model.metrics.model_dump_json(), dt, layout(sc))
         groups.setdefault(key, []).append((sc, row))
-    for (T, _, _, _, dt), members in groups.items():
+    for (T, _, _, _, dt, _), members in groups.items():
         bruns = [BatchRun(sc.plant, sc.controller, sc.reference, sc.disturbance, sc.x0,
                           plant_changes=tuple(sc.plant_changes), nominal=sc.nominal) for sc, _ in members]
         try:
@@ -380,6 +372,15 @@ def _run_chunk(points, base_dir, dt_override=None):
             row["error"] = ""
             rows.append(row)
     return rows
+
+
+def layout(sc) -> tuple:
+    """What the runs of one batch call must share besides the time grid: the robot's layout (kind, joints,
+    parameters, constants) and the sizes of the packed reference and disturbance.  A sweep over plant.robot
+    (or any key that changes them) is split into one batch per layout."""
+    rig = sc.plant.rigid
+    return (int(rig.kind), int(rig.n), int(rig.n_par), len(rig.mc), int(sc.reference.kernel().size),
+            int(np.concatenate(sc.disturbance.sine_arrays()).size))
 
 
 def _single_row(sc, row):
