@@ -52,11 +52,12 @@ def test_bad_arguments_one_line_nonzero(tmp_path, args, needle):
 
 
 def test_divergence_exits_nonzero_without_output(tmp_path):
-    out = tmp_path / "div"
-    p = run("simulate", "--controller", "ra-oftc", "--stiffness", "100", "--out", str(out))
+    out = tmp_path / "div"           # section 6's gains (the paper scenario's) on joints 100 times softer
+    p = run("run", "paper", "--set", "plant.stiffness=[100.0, 100.0]", "--out", str(out))
     assert p.returncode == 3, p.stdout + p.stderr
     assert "diverged at t =" in p.stderr
-    assert len(p.stderr.strip().splitlines()) == 1
+    errors = [ln for ln in p.stderr.strip().splitlines() if not ln.startswith("flexjoint run: ")]   # the banner
+    assert len(errors) == 1
     assert not out.exists()
 
 

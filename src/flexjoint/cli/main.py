@@ -1,4 +1,4 @@
-"""Command-line interface: `flexjoint paper`, `flexjoint simulate`."""
+"""Command-line interface: `flexjoint paper`, `run`, `simulate`, `sweep`, `check`, `tune`, `compare`, ..."""
 from __future__ import annotations
 
 import argparse
@@ -151,12 +151,23 @@ def build_parser() -> argparse.ArgumentParser:
     pt.add_argument("--out", default="results/studies", help="output folder (default results/studies)")
     pt.add_argument("--dask", default=None, metavar="ADDRESS", help="run on this Dask scheduler")
 
-    pm = sub.add_parser("compare", help="every registered controller over a scenario set: league table and HTML page")
+    pm = sub.add_parser("compare", help="every registered controller over a scenario set or over arms: league "
+                                        "tables and HTML page")
     pm.add_argument("--controllers", default=None, help="comma list (default: every registered controller)")
     pm.add_argument("--scenarios", default=None,
                     help="comma list of paper, soft-joints, model-error, payload, encoders (default: all)")
+    pm.add_argument("--robots", default=None,
+                    help="compare across arms instead: comma list of packaged robots (two-link, three-link, panda), "
+                         "URDF / MJCF files (each gets the out-of-the-box task) or scenario files / packaged "
+                         "robot scenarios (run as they are); every law at its design rule's gains")
+    pm.add_argument("--tune-budget", type=_positive(int), default=None,
+                    help="with --robots: a second league after tuning each (law, arm) with this many evaluations "
+                         "(flexjoint tune; default 40, 0 for none)")
+    pm.add_argument("--tune-popsize", type=_positive(int), default=8, help="tuning population (default 8, >= 5)")
+    pm.add_argument("--seed", type=int, default=0, help="seed of the tuning (default 0)")
     pm.add_argument("--out", required=True, help="output folder: league.md, league.csv, compare.html, runs.parquet")
-    pm.add_argument("--T", type=_positive(), default=3.0, help="duration of every run in s (default 3)")
+    pm.add_argument("--T", type=_positive(), default=None,
+                    help="duration of every run in s (default 3; 4 with --robots: two periods of the task)")
     pm.add_argument("--dask", default=None, metavar="ADDRESS", help="run on this Dask scheduler")
     pm.add_argument("--quiet", action="store_true", help="no progress bar, no table")
 
@@ -166,20 +177,21 @@ def build_parser() -> argparse.ArgumentParser:
                     help="override a key, e.g. --set controller.gains.Ks=60 (VALUE is TOML)")
     pc.add_argument("--no-floquet", action="store_true", help="only the paper's conditions")
     pc.add_argument("--controller", choices=_law_names(), default=None,
-                    help="switch the scenario's controller (keeping its shared gains)")
+                    help="switch the scenario's controller (its own gains: another law's are dropped)")
 
     pu = sub.add_parser("tune", help="search the gains (differential evolution) subject to the Floquet test")
     pu.add_argument("scenario", help="a TOML file or a packaged scenario's name")
     pu.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a key before tuning, e.g. --set plant.stiffness=3000 (VALUE is TOML)")
     pu.add_argument("--out", required=True, help="output folder: tuned.toml, before_after.md, history.json")
-    pu.add_argument("--budget", type=_positive(int), default=10, help="generations (default 10)")
-    pu.add_argument("--popsize", type=_positive(int), default=4, help="population per parameter (default 4)")
+    pu.add_argument("--budget", type=_positive(int), default=200,
+                    help="evaluations (runs) in all, the same for every law (default 200)")
+    pu.add_argument("--popsize", type=_positive(int), default=16, help="members per generation (default 16, >= 5)")
     pu.add_argument("--seed", type=int, default=0, help="seed of the search (default 0)")
     pu.add_argument("--weight", type=_finite, default=0.1, help="weight (>= 0) of max|u|/1000 Nm in the cost")
     pu.add_argument("--margin", type=_finite, default=0.1, help="Floquet: largest modulus below 1 - margin")
     pu.add_argument("--controller", choices=_law_names(), default=None,
-                    help="switch the scenario's controller (keeping its shared gains)")
+                    help="switch the scenario's controller (its own gains: another law's are dropped)")
     pu.add_argument("--quiet", action="store_true", help="no progress output")
 
     pk = sub.add_parser("compile", help="compile the engines of scenarios ahead of their runs, on every core")
@@ -195,14 +207,21 @@ def build_parser() -> argparse.ArgumentParser:
     pk.add_argument("--jobs", type=_positive(int), default=None, help="processes (default: one per core)")
     pk.add_argument("--quiet", action="store_true", help="no line per job")
 
-    ps = sub.add_parser("simulate", help="one closed-loop run on the section-6 arm; writes signals and metrics")
+    ps = sub.add_parser("simulate", help="one closed-loop run of any robot at its law's design-rule gains; "
+                                         "writes signals and metrics")
+    ps.add_argument("--robot", default="two-link",
+                    help="two-link (default: the section-6 setting), three-link, panda, two-link-urdf, or a URDF / "
+                         "MJCF file (the out-of-the-box task: 0.2 rad, 0.5 Hz cosines from rest at mid-range)")
     ps.add_argument("--controller", default="ra-oftc", help=f"one of {', '.join(_law_names())} (default ra-oftc)")
     ps.add_argument("--reading", default=None, help="RA-OFTC reading: implementable (default) or paper")
     ps.add_argument("--regressor", default=None, help="improved or standard")
-    ps.add_argument("--stiffness", type=_positive(), default=1e4,
-                    help="joint stiffness k in Nm/rad, K = k I (default 1e4)")
-    ps.add_argument("--dt", type=_positive(), default=1e-4, help="RK4 step in s (default 1e-4)")
-    ps.add_argument("--T", type=_positive(), default=3.0, help="duration in s (default 3)")
+    ps.add_argument("--stiffness", type=_positive(), default=None,
+                    help="joint stiffness k in Nm/rad on every joint (default: 1e4 on the two-link arm, the "
+                         "robot's own otherwise)")
+    ps.add_argument("--dt", type=_positive(), default=None,
+                    help="RK4 step in s (default 1e-4 on the two-link arm, automatic otherwise)")
+    ps.add_argument("--T", type=_positive(), default=None,
+                    help="duration in s (default 3 on the two-link arm, 4 for the task)")
     ps.add_argument("--no-disturbance", action="store_true", help="leave out the section-6 torque pulses")
     ps.add_argument("--out", required=True, help="output folder")
     return p
@@ -253,40 +272,60 @@ def _cmd_compile(args) -> int:
     return 0
 
 
-def _cmd_simulate(args) -> int:
-    from ..controllers.specs import controller_from_name
-    from ..metrics.table1 import format_metrics, table1_metrics, to_jsonable
-    from ..models import FlexibleJointPlant, two_link
-    from ..report.outputs import NULL_NOTE, check_out_dir, dumps, staged
-    from ..simulation import Disturbance, section6_disturbance, section6_reference, simulate
-
-    check_out_dir(args.out)
+def simulate_data(args) -> dict:
+    """The scenario of `flexjoint simulate`: on the two-link arm the section-6 setting (the paper scenario's
+    reference, pulses and start, K = k I), elsewhere the out-of-the-box task of scenarios/task.py (0.2 rad,
+    0.5 Hz cosines from rest at mid-range); the law at its design rule's gains (docs/controllers.md)."""
     from dataclasses import fields
 
     from ..controllers.registry import get
+    from ..scenarios.schema import packaged_data, set_path
+    from ..scenarios.task import task_data
     law = get(args.controller)
     options = {f.name for f in fields(law.spec)}
-    kw = {}
+    ctrl = {"kind": law.name}
     for flag, key in (("--reading", "reading"), ("--regressor", "regressor")):
         v = getattr(args, key)
         if v is not None and key not in options:
             raise ValueError(f"{flag}: {law.title} has no {key} (an option of the laws that have one); leave "
                              f"{flag} {v} out")
         if v is not None:
-            kw[key] = v
-    if "reading" in options:
-        kw.setdefault("reading", "implementable")
-    spec = controller_from_name(args.controller, **kw)
-    plant = FlexibleJointPlant(two_link(), K=args.stiffness)
-    ref = section6_reference()
-    dist = Disturbance(n=2) if args.no_disturbance else section6_disturbance()
-    r = simulate(plant, spec, ref, dist, T=args.T, dt=args.dt)
-    m = table1_metrics(r, ref.peak_amplitude())
+            ctrl[key] = v
+    if args.robot == "two-link":
+        d = packaged_data("paper")
+        d = set_path(d, "name", "simulate")
+        d = set_path(d, "controller", ctrl)
+        d = set_path(d, "plant.stiffness", float(args.stiffness or 1e4))
+        if args.no_disturbance:
+            d = set_path(d, "disturbance", {})
+    else:
+        d = task_data(args.robot, controller=law.name, K=args.stiffness)
+        d = set_path(d, "controller", ctrl)
+    if args.T is not None:
+        d = set_path(d, "simulation.T", float(args.T))
+    d["simulation"].pop("record_every", None)
+    return set_path(d, "simulation.dt", float(args.dt)) if args.dt is not None else d
+
+
+def _cmd_simulate(args) -> int:
+    from ..metrics.table1 import format_metrics, table1_metrics, to_jsonable
+    from ..report.outputs import NULL_NOTE, check_out_dir, dumps, staged
+    from ..scenarios.schema import build
+    from ..simulation import simulate
+    from ..simulation.limits import check_run, record_floats
+
+    check_out_dir(args.out)
+    sc = build(simulate_data(args), "simulate")
+    s = sc.model.simulation
+    if s.dt is not None:
+        check_run(s.T, s.dt, floats_per_record=record_floats(sc.plant.n))
+    r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs())
+    m = table1_metrics(r, sc.reference.peak_amplitude(), sc.metric_settings())
     with staged(Path(args.out)) as (tmp, _):
         r.to_csv(tmp / "signals.csv")
         r.to_npz(tmp / "signals.npz")
-        (tmp / "metrics.json").write_text(dumps({"settings": r.settings, "metrics": to_jsonable(m),
-                                                 "null": NULL_NOTE}, indent=2))
+        (tmp / "metrics.json").write_text(dumps({"settings": r.settings, "scenario": sc.as_dict(),
+                                                 "metrics": to_jsonable(m), "null": NULL_NOTE}, indent=2))
     print("\n".join(format_metrics(m)))
     return 0
 
@@ -308,12 +347,37 @@ def _key_value(item: str, flag: str, form: str):
         return key, val, False
 
 
-def _overrides(data: dict, sets) -> dict:
+def _overrides(data: dict, sets, say=None) -> dict:
+    """``data`` with the --set items applied in order; a controller.kind that changes the law switches it first
+    (scenarios/schema.py::switch_law: the other law's gains are dropped) and says so in one line on stderr."""
     from ..scenarios.schema import set_path
-    for item in sets:
-        key, v, _ = _key_value(item, "--set", "KEY=VALUE")
-        data = set_path(data, key, v)
+    items = [_key_value(item, "--set", "KEY=VALUE") for item in sets]
+    kinds = [v for k, v, _ in items if k == "controller.kind"]
+    if kinds:
+        data = _switch(data, kinds[-1], say)
+    for key, v, _ in items:
+        if key != "controller.kind":
+            data = set_path(data, key, v)
     return data
+
+
+def _switch(data: dict, kind, say=None) -> dict:
+    """``data`` run by the law ``kind``, its own gains only; one line on stderr naming what was dropped."""
+    from ..scenarios.schema import ScenarioError, set_path, switch_law, switch_note
+    from ..controllers.registry import names
+    if not isinstance(kind, str) or kind not in names():
+        return set_path(data, "controller.kind", kind)         # refused by the scenario's checks, in one line
+    old = data.get("controller", {}).get("kind", "ra-oftc") if isinstance(data.get("controller"), dict) else None
+    if old is None:
+        raise ScenarioError("controller: must be a table")
+    out, kept, dropped = switch_law(data, kind)
+    if old != kind:
+        (say or _note)(switch_note(old, kind, kept, dropped))
+    return out
+
+
+def _note(line: str) -> None:
+    print(f"flexjoint: note: {line}", file=sys.stderr, flush=True)
 
 
 def _cmd_scenarios(args) -> int:
@@ -413,88 +477,129 @@ def _cmd_plot(args) -> int:
     return 0
 
 
-def _load_with_overrides(name, sets, controller=None):
-    from ..scenarios.schema import ScenarioError, all_packaged, build, packaged_data, read_toml
-    from ..studies.sweep import _for_controller
+def _scenario_data(name):
+    """(data, source, folder) of a scenario file or a packaged scenario's name; the folder resolves the
+    scenario's relative paths (a URDF, a CSV reference)."""
+    from ..scenarios.schema import ScenarioError, all_packaged, packaged_data, read_toml
     p = Path(name)
     if p.is_file():
-        data = read_toml(p)
-        source, base = str(p), p.parent
-    elif name in all_packaged():
-        data, source, base = packaged_data(name), f"packaged:{name}", None
-    else:
-        raise ScenarioError(f"scenario: no such file {name!r} (packaged: {', '.join(all_packaged())})")
+        return read_toml(p), str(p), p.parent.resolve()
+    if name in all_packaged():
+        return packaged_data(name), f"packaged:{name}", None
+    raise ScenarioError(f"scenario: no such file {name!r} (packaged: {', '.join(all_packaged())})")
+
+
+def _load_with_overrides(name, sets, controller=None):
+    from ..scenarios.schema import build
+    data, source, base = _scenario_data(name)
     if controller:
-        data = _for_controller(data, controller)
+        data = _switch(data, controller)
     return build(_overrides(data, sets), source, base)
 
 
 def _cmd_check(args) -> int:
+    from ..controllers.registry import law_of_spec
+    from ..simulation import DivergenceError, simulate
     from ..stability import ASSUMPTIONS, closed_loop_floquet, frozen_time_eigenvalues, paper_conditions
     from ..stability.floquet import reference_period
     sc = _load_with_overrides(args.scenario, args.set, args.controller)
-    conds = paper_conditions(sc.plant, sc.controller, sc.x0[:sc.plant.n])
-    print(f"{sc.name} ({sc.controller.name}): the paper's sufficient conditions (section 5)")
-    print(f"  {'eq.':15s} {'joint':5s} {'value':>12s} {'bound':>12s} {'margin':>12s}  result  condition")
-    for c in conds:
-        print(f"  {c.eq:15s} {c.joint!s:5s} {c.value:12.5g} {c.bound:12.5g} {c.margin:12.5g}  "
-              f"{'pass' if c.passed else 'FAIL':6s}  {c.text}")
-    ok = all(c.passed for c in conds)
-    print("  not checked (assumed by the proof):")
-    for a in ASSUMPTIONS:
-        print(f"    - {a}")
+    law = law_of_spec(sc.controller)
+    n = sc.plant.n
+    ok = True
+    if law.conditions is not None:
+        conds = paper_conditions(sc.nominal or sc.plant, sc.controller, sc.x0[:n])
+        print(f"{sc.name} ({sc.controller.name}): the paper's sufficient conditions (section 5)")
+        print(f"  {'eq.':15s} {'joint':5s} {'value':>12s} {'bound':>12s} {'margin':>12s}  result  condition")
+        for c in conds:
+            print(f"  {c.eq:15s} {c.joint!s:5s} {c.value:12.5g} {c.bound:12.5g} {c.margin:12.5g}  "
+                  f"{'pass' if c.passed else 'FAIL':6s}  {c.text}")
+        ok = all(c.passed for c in conds)
+        print("  not checked (assumed by the proof):")
+        for a in ASSUMPTIONS:
+            print(f"    - {a}")
+    else:
+        print(f"{sc.name} ({sc.controller.name}): the paper states sufficient conditions for RA-OFTC and RAC only; "
+              f"{law.title} has none, so the Floquet test decides")
+    x0 = sc.x0
+    where = "from the scenario's initial state"
     if not args.no_floquet:
         if reference_period(sc.reference) is not None:
-            fr = closed_loop_floquet(sc.plant, sc.controller, sc.reference)
+            fr = closed_loop_floquet(sc.plant, sc.controller, sc.reference, x0=x0, nominal=sc.nominal,
+                                     dt=sc.model.simulation.dt)
             if fr.diverged_at is not None:
-                print(f"Floquet test: UNSTABLE, the closed loop diverges at t = {fr.diverged_at:.4g} s before "
+                print(f"Floquet test: UNSTABLE, the closed loop {where} diverges at t = {fr.diverged_at:.4g} s before "
                       "reaching a periodic steady state")
             else:
-                print(f"Floquet test (period {fr.period:.4g} s, estimates frozen): largest multiplier modulus "
-                      f"{fr.max_modulus:.4g} -> {'stable' if fr.stable else 'UNSTABLE'} "
+                print(f"Floquet test (period {fr.period:.4g} s, settled {where}, estimates frozen): largest "
+                      f"multiplier modulus {fr.max_modulus:.4g} -> {'stable' if fr.stable else 'UNSTABLE'} "
                       f"(orbit residual {fr.orbit_residual:.2g})")
             ok = ok and fr.stable
         else:
-            ev = frozen_time_eigenvalues(sc.plant, sc.controller, sc.reference, sc.disturbance,
-                                         T=sc.model.simulation.T)
-            worst = max(float(np.max(e.real)) for _, e in ev)
-            print(f"frozen-time eigenvalues (a heuristic, the reference is not periodic): largest real part "
-                  f"{worst:.4g} rad/s over {len(ev)} instants")
+            T = sc.model.simulation.T
+            try:
+                ev = frozen_time_eigenvalues(sc.plant, sc.controller, sc.reference, sc.disturbance, T=T, x0=x0,
+                                             nominal=sc.nominal, dt=sc.model.simulation.dt)
+            except DivergenceError as exc:
+                print(f"frozen-time eigenvalues: none, the run {where} diverges at t = {exc.t:.4g} s")
+                ok = False
+            else:
+                worst = max(float(np.max(e.real)) for _, e in ev)
+                print(f"frozen-time eigenvalues (a heuristic, the reference is not periodic; {where}): largest real "
+                      f"part {worst:.4g} rad/s over {len(ev)} instants")
+                try:
+                    simulate(sc.plant, sc.controller, sc.reference, sc.disturbance,
+                             **dict(sc.simulate_kwargs(), record_every=10 ** 9))
+                    print(f"simulation {where} over [0, {T:g}] s: bounded")
+                except DivergenceError as exc:
+                    print(f"simulation {where}: DIVERGES at t = {exc.t:.4g} s")
+                    ok = False
     print("result:", "all checks pass" if ok else "a check FAILED")
     return 0 if ok else 1
 
 
 def _cmd_tune(args) -> int:
     from ..metrics.table1 import table1_metrics
-    from ..simulation import simulate
     from ..report.outputs import check_out_dir, dumps, staged
-    from ..stability.tuning import check_tune_options, dump_toml, tune
+    from ..scenarios.schema import build
+    from ..simulation import DivergenceError, simulate
+    from ..stability.tuning import absolute_paths, check_tune_options, dump_toml, tune
     check_tune_options(weight=args.weight, margin=args.margin, budget=args.budget, popsize=args.popsize)
     check_out_dir(args.out)
-    sc = _load_with_overrides(args.scenario, args.set, args.controller)
-    res = tune(sc.as_dict(), weight=args.weight, margin=args.margin, budget=args.budget, popsize=args.popsize,
-               seed=args.seed, progress=not args.quiet)
-    from ..scenarios.schema import build
+    data, source, base = _scenario_data(args.scenario)
+    if args.controller:
+        data = _switch(data, args.controller)
+    data = _overrides(data, args.set)
+    sc = build(data, source, base)                     # validated, in the scenario's own folder
+    res = tune(data, weight=args.weight, margin=args.margin, budget=args.budget, popsize=args.popsize,
+               seed=args.seed, progress=not args.quiet, base_dir=base)
     tuned = build(res.data, "tuned")
     rows = []
     for label, s_ in (("before", sc), ("after", tuned)):
-        r = simulate(s_.plant, s_.controller, s_.reference, s_.disturbance, **s_.simulate_kwargs())
-        rows.append((label, table1_metrics(r, s_.reference.peak_amplitude(), s_.metric_settings())))
-    keys = list(rows[0][1])
+        try:
+            r = simulate(s_.plant, s_.controller, s_.reference, s_.disturbance, **s_.simulate_kwargs())
+            rows.append((label, table1_metrics(r, s_.reference.peak_amplitude(), s_.metric_settings())))
+        except DivergenceError as exc:          # divergence is a result here, not an error
+            rows.append((label, {"diverged": f"at t = {exc.t:.4g} s ({exc.signal})"}))
+    keys = list(dict.fromkeys(k for _, m in rows for k in m))
     md = ["| criterion | before | after |", "|---|---|---|"]
     for k in keys:
-        md.append(f"| {k} | {rows[0][1][k]} | {rows[1][1][k]} |")
+        md.append(f"| {k} | {rows[0][1].get(k, '-')} | {rows[1][1].get(k, '-')} |")
+    where = "factors on the design rule's gains" if res.relative else "the gains"
     with staged(Path(args.out)) as (tmp, _):
-        (tmp / "tuned.toml").write_text(f"# tuned by flexjoint tune (seed {args.seed}, budget {args.budget}, "
-                                        f"weight {args.weight}, margin {args.margin}); cost {res.cost:.6g}, "
-                                        f"Floquet {res.floquet:.4g}\n" + dump_toml(res.data) + "\n")
+        (tmp / "tuned.toml").write_text(f"# tuned by flexjoint tune (seed {args.seed}, budget {args.budget} "
+                                        f"evaluations, population {args.popsize}, weight {args.weight}, margin "
+                                        f"{args.margin}; searched {where}); cost {res.cost:.6g}, Floquet "
+                                        f"{res.floquet:.4g}\n" + dump_toml(absolute_paths(res.data, base)) + "\n")
         (tmp / "before_after.md").write_text("\n".join(md) + "\n")
-        (tmp / "history.json").write_text(dumps({"gains": res.gains, "cost": res.cost, "floquet": res.floquet,
-                                                 "evaluations": res.evaluations, "history": res.history}, indent=2))
-    print(f"tuned {sc.controller.name}: cost {res.cost:.6g} (Floquet {res.floquet:.3g}) after {res.evaluations} "
-          "evaluations")
+        (tmp / "history.json").write_text(dumps({"gains": res.gains, "cost": res.cost, "start_cost": res.start_cost,
+                                                 "floquet": res.floquet, "evaluations": res.evaluations,
+                                                 "floquet_tests": res.floquet_tests, "history": res.history},
+                                                indent=2))
+    print(f"tuned {sc.controller.name}: cost {res.cost:.6g} (start {res.start_cost:.6g}; Floquet {res.floquet:.3g}) "
+          f"after {res.evaluations} evaluations")
     for k, v in res.gains.items():
-        print(f"  {k} = {v:.5g}")
+        shown = f"{v:.5g}" if isinstance(v, float) else "[" + ", ".join(f"{x:.5g}" for x in v) + "]"
+        print(f"  {k} = {shown}")
     print("\n".join(md))
     return 0
 
@@ -510,12 +615,21 @@ def _cmd_study(args) -> int:
 def _cmd_compare(args) -> int:
     from ..studies.compare import overall_markdown, run_compare
     split = (lambda v: None if v is None else v.split(","))
+    robots = split(args.robots)
+    if args.tune_budget is not None and not robots:
+        raise ValueError("--tune-budget: only with --robots (the tuned league compares arms)")
+    budget = (40 if args.tune_budget is None else args.tune_budget) if robots else 0
     r = run_compare(args.out, controllers=split(args.controllers), scenarios=split(args.scenarios), T=args.T,
-                    dask_address=args.dask, progress=not args.quiet)
+                    dask_address=args.dask, progress=not args.quiet, robots=robots, tune_budget=budget,
+                    tune_popsize=args.tune_popsize, tune_seed=args.seed)
     if not args.quiet:
         print(overall_markdown(r.overall, r.scenarios))
+        if r.tuned is not None:
+            print(f"\nafter tuning ({r.tuning['budget']} evaluations per law and arm):")
+            print(overall_markdown(r.tuned[2], r.scenarios))
+    total = len(r.runs) + (len(r.tuned[0]) if r.tuned is not None else 0)
     print(f"wrote {', '.join(str(f) for f in r.files)} ({r.new_runs} runs done now, "
-          f"{len(r.runs) - r.new_runs} read back, {r.wall_s:.1f} s)", file=sys.stderr)
+          f"{total - r.new_runs} read back, {r.wall_s:.1f} s)", file=sys.stderr)
     return 0
 
 

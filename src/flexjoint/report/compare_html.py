@@ -130,7 +130,8 @@ def _limits(y, t=None, t_div=None):
 
 
 def events_of(scen, T: float) -> dict:
-    """The scenario's disturbance pulses (t_on, t_off) and plant-change times within [0, T]."""
+    """The scenario's disturbance pulses (t_on, t_off) and plant-change times within [0, T] (none for an arm's
+    task)."""
     from ..studies.compare import scenario_data
     d = scenario_data(scen, T)
     pulses = [(p["t_on"], min(p["t_off"], T)) for p in d.get("disturbance", {}).get("pulses", []) if p["t_on"] < T]
@@ -208,24 +209,51 @@ def T_of(runs) -> float:
 
 
 def compare_html(league, overall, runs, scenarios, *, T: float, wall_s: float | None = None,
-                 new_runs: int | None = None, controllers=None) -> str:
-    """The page; ``controllers`` gives the order of the rows and colours (default: as in ``overall``)."""
-    from ..studies.compare import METRICS, RANKING, T_TRANSIENT, outcome
+                 new_runs: int | None = None, controllers=None, tuned=None, tuning=None) -> str:
+    """The page; ``controllers`` gives the order of the rows and colours (default: as in ``overall``).
+    ``tuned``: (runs, league, overall) after tuning: the page then shows both, the design rule's gains first."""
     controllers = list(controllers) if controllers is not None else list(overall["controller"])
     col = colours(controllers)
     titles = dict(zip(overall["controller"], overall["title"]))
     sw = {c: f'<span class="swatch" style="background:{col[c]}"></span>{_e(titles[c])}' for c in controllers}
+    what = "arms" if any(getattr(s, "data", None) is not None for s in scenarios) else "scenarios"
     out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
            '<meta name="viewport" content="width=device-width, initial-scale=1">',
            "<title>flexjoint compare: league table</title>", f"<style>{CSS}</style></head><body>",
            "<h1>flexjoint compare</h1>",
-           f'<p class="meta">{len(controllers)} controllers &times; {len(scenarios)} scenarios, T = {T:g} s'
+           f'<p class="meta">{len(controllers)} controllers &times; {len(scenarios)} {what}, T = {T:g} s'
            + (f"; the runs took {wall_s:.1f} s of wall time" if wall_s is not None else "")
            + (f" ({new_runs} runs done now, the rest read back)" if new_runs is not None
-              and new_runs < len(league) else "") + ".</p>",
-           '<nav><a href="#overall">Overall</a><a href="#diverged">Divergence</a><a href="#bars">Bar charts</a>'
-           '<a href="#scenarios">Scenarios</a><a href="#traces">Traces</a></nav>',
-           '<h2 id="overall">Overall ranking</h2>', f'<p class="note">{_e(RANKING)}</p>',
+              and new_runs < len(league) * (2 if tuned is not None else 1) else "") + ".</p>"]
+    if tuned is None:
+        out += _part(league, overall, runs, scenarios, T, controllers, col, titles, sw, "")
+    else:
+        truns, tleague, toverall = tuned
+        out += ['<nav><a href="#rule-overall">At the design rule\'s gains</a><a href="#tuned-overall">After '
+                "tuning</a></nav>",
+                '<h2 id="rule">At the design rule\'s gains</h2>',
+                '<p class="note">Every law with the gains its design rule gives for each arm (docs/controllers.md, '
+                "'Design rules'): nothing tuned by hand.</p>"]
+        out += _part(league, overall, runs, scenarios, T, controllers, col, titles, sw, "rule-")
+        out += [f'<h2 id="tuned">After tuning: {tuning["budget"]} evaluations per (law, arm)</h2>',
+                f'<p class="note">Each (law, arm) tuned by flexjoint tune with the same budget of '
+                f'{tuning["budget"]} evaluations (population {tuning["popsize"]}, seed {tuning["seed"]}, cost '
+                f'RMS(e) + {tuning["weight"]} max|u| / 1000 Nm, Floquet margin 0.1), searching factors on its '
+                "rule's gains.</p>"]
+        out += _part(tleague, toverall, truns, scenarios, T, controllers, col, titles, sw, "tuned-")
+    out.append('<p class="note">Written by flexjoint compare. Every figure is embedded in this file.</p>')
+    out.append("</body></html>")
+    return "\n".join(out) + "\n"
+
+
+def _part(league, overall, runs, scenarios, T, controllers, col, titles, sw, pre) -> list[str]:
+    """One league's sections: overall ranking, divergence grid, bar charts, tables and traces (ids ``pre``...)."""
+    from ..studies.compare import METRICS, RANKING, T_TRANSIENT, outcome
+    h = "h3" if pre else "h2"
+    hh = "h4" if pre else "h3"
+    out = [f'<nav><a href="#{pre}overall">Overall</a><a href="#{pre}diverged">Divergence</a><a href="#{pre}bars">Bar '
+           f'charts</a><a href="#{pre}scenarios">Scenarios</a><a href="#{pre}traces">Traces</a></nav>',
+           f'<{h} id="{pre}overall">Overall ranking</{h}>', f'<p class="note">{_e(RANKING)}</p>',
            "<div class=scroll><table><tr><th>rank</th><th class=name>controller</th><th>mean scenario rank</th>"
            + "".join(f"<th>{_e(s.name)}</th>" for s in scenarios) + "<th>scenario wins</th></tr>"]
     for r in overall.to_dict("records"):
@@ -234,7 +262,7 @@ def compare_html(league, overall, runs, scenarios, *, T: float, wall_s: float | 
                    + "".join(f"<td>{r['rank@' + s.name]}</td>" for s in scenarios) + f"<td>{r['wins']}</td></tr>")
     out.append("</table></div>")
 
-    out += ['<h2 id="diverged">Where each controller diverged</h2>',
+    out += [f'<{h} id="{pre}diverged">Where each controller diverged</{h}>',
             '<p class="note">Each cell: whether the run of that controller in that scenario stayed bounded over '
             f'the {T:g} s, or when it blew up and which state went first.</p>',
             "<div class=scroll><table><tr><th class=name>controller</th>"
@@ -258,7 +286,7 @@ def compare_html(league, overall, runs, scenarios, *, T: float, wall_s: float | 
         out.append(f'<p class="note">{_e(titles[r["controller"]])} in {_e(r["scenario"])} was refused: '
                    f'{_e(r["error"])}</p>')
 
-    out += ['<h2 id="bars">One bar chart per metric</h2>', '<div class="grid">']
+    out += [f'<{h} id="{pre}bars">One bar chart per metric</{h}>', '<div class="grid">']
     for m, lab, unit in METRICS:
         out.append(_img(bar_chart(league, scenarios, m, lab, unit, col, titles), f"bar chart of {lab}"))
     out.append("</div>")
@@ -268,9 +296,9 @@ def compare_html(league, overall, runs, scenarios, *, T: float, wall_s: float | 
                f"(a filter-start spike counts). RMS of u above 50 Hz: the torque's high-frequency content for "
                f"t &ge; {t0:g} s (chattering).</p>")
 
-    out.append('<h2 id="scenarios">League table per scenario</h2>')
+    out.append(f'<{h} id="{pre}scenarios">League table per scenario</{h}>')
     for s in scenarios:
-        out += [f"<h3>{_e(s.name)}: {_e(s.title)}</h3>", f'<p class="note">{_e(s.what)}.</p>',
+        out += [f"<{hh}>{_e(s.name)}: {_e(s.title)}</{hh}>", f'<p class="note">{_e(s.what)}.</p>',
                 "<div class=scroll><table><tr><th>rank</th><th class=name>controller</th>"
                 + "".join(f"<th>{_e(lab)} ({unit})</th>" for _, lab, unit in METRICS)
                 + "<th>score</th><th class=name>diverged</th></tr>"]
@@ -285,15 +313,13 @@ def compare_html(league, overall, runs, scenarios, *, T: float, wall_s: float | 
                        f"<td class={cls}>{_e(oc)}</td></tr>")
         out.append("</table></div>")
 
-    out += ['<h2 id="traces">Error and torque traces</h2>',
+    out += [f'<{h} id="{pre}traces">Error and torque traces</{h}>',
             '<p class="note">Per scenario, one row per controller: the tracking error e = q<sub>d</sub> - q of '
             "each link (left, mrad) and the motor torque u of each joint (right, Nm). Grey band: the disturbance "
             "pulses; dashed line: the payload is picked up; red line: the run diverged. A short spike or a "
             "blow-up beyond the body of a trace is clipped and its peak written in the corner; a triangle marks "
             "the time of each trace's largest value (on the edge when it is off scale).</p>"]
     for s in scenarios:
-        out += [f"<h3>{_e(s.name)}: {_e(s.title)}</h3>",
+        out += [f"<{hh}>{_e(s.name)}: {_e(s.title)}</{hh}>",
                 _img(trace_figure(runs, s, controllers, col, titles, events_of(s, T)), f"traces, {s.name}")]
-    out.append('<p class="note">Written by flexjoint compare. Every figure is embedded in this file.</p>')
-    out.append("</body></html>")
-    return "\n".join(out) + "\n"
+    return out

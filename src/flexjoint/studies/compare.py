@@ -45,7 +45,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -67,6 +67,7 @@ class CompareScenario:
     title: str
     what: str                               # one sentence for the outputs
     set: dict = field(default_factory=dict)  # key path -> value, applied to the packaged paper scenario
+    data: dict | None = None                # or the whole scenario (an arm's task, a URDF scenario), as given
 
 
 _P = packaged_data("paper")["plant"]["P"]
@@ -120,7 +121,10 @@ def _resolve(v, T):
 
 
 def scenario_data(s: CompareScenario, T: float = 3.0) -> dict:
-    """The scenario dict of ``s`` (the packaged paper scenario with ``s.set``) at duration T."""
+    """The scenario dict of ``s`` (its own ``data``, or the packaged paper scenario with ``s.set``) at
+    duration T."""
+    if s.data is not None:
+        return set_path(s.data, "simulation.T", float(T))
     data = packaged_data("paper")
     data = set_path(data, "name", s.name)
     data = set_path(data, "description", s.what)
@@ -130,11 +134,50 @@ def scenario_data(s: CompareScenario, T: float = 3.0) -> dict:
 
 
 def with_controller(data: dict, kind: str) -> dict:
-    """The scenario run by ``kind`` with its own registered parameters; the scenario's nominal model stays."""
+    """The scenario run by ``kind`` at its design rule's gains (its registered parameters, every gain left to
+    the rule); the scenario's nominal model stays."""
     c = {"kind": kind}
     if "nominal" in data.get("controller", {}):
         c["nominal"] = data["controller"]["nominal"]
     return set_path(data, "controller", c)
+
+
+def robot_scenarios(robots, T: float | None = None) -> list[CompareScenario]:
+    """The comparison's scenarios for ``robots``: a packaged robot's name or a URDF / MJCF file gets the
+    out-of-the-box task of scenarios/task.py (0.2 rad, 0.5 Hz cosines from rest at mid-range); a scenario
+    file or a packaged scenario's name (e.g. panda-flexible) is run as it is, every law at its rule's gains."""
+    from ..scenarios.schema import ROBOT_NAMES, all_packaged, read_toml
+    from ..scenarios.task import task_data
+    out = []
+    for r in robots:
+        r = str(r).strip()
+        if not r:
+            raise ValueError("--robots: an empty name; list robots like two-link,three-link,panda")
+        p = Path(r).expanduser()
+        if r in all_packaged() and r not in ROBOT_NAMES:
+            d = packaged_data(r)
+            out.append(CompareScenario(r, d.get("name", r), d.get("description", r), data=d))
+        elif p.suffix.lower() == ".toml":
+            if not p.is_file():
+                raise ValueError(f"--robots: no such scenario file {r!r}")
+            d = read_toml(p)
+            from ..stability.tuning import absolute_paths
+            d = absolute_paths(d, p.parent.resolve())
+            out.append(CompareScenario(p.stem, d.get("name", p.stem), d.get("description", p.stem), data=d))
+        else:
+            if r not in ROBOT_NAMES and not p.is_file():
+                raise ValueError(f"--robots: {r!r} is neither a packaged robot ({', '.join(ROBOT_NAMES)}), a "
+                                 "packaged scenario, nor a .urdf / .xml / .toml file")
+            label = r if r in ROBOT_NAMES else p.stem
+            d = task_data(r, name=label)
+            out.append(CompareScenario(label, label, f"{label}: 0.2 rad, 0.5 Hz cosines on every joint from rest at "
+                                       "mid-range", data=d))
+    if len({s.name for s in out}) != len(out):
+        raise ValueError("--robots: a robot is listed twice; list each once")
+    if T is not None:
+        out = [CompareScenario(s.name, s.title, s.what, data=set_path(s.data, "simulation.T", float(T)))
+               for s in out]
+    return out
 
 
 def check_names(controllers=None, scenarios=None) -> tuple[list[str], list[CompareScenario]]:
@@ -228,7 +271,7 @@ def run_chunk(pts) -> list[dict]:
     from ..controllers.registry import get
     from ..simulation.batch import BatchRun, run_batch
     from ..simulation.stepsize import choose_dt
-    from .sweep import _fixed_dt, _unstable_dt
+    from .sweep import _fixed_dt, _unstable_dt, layout
     rows, runs = [], []
     for p in pts:
         row = {"run_id": p["run_id"], "scenario": p["scenario"], "controller": p["controller"],
@@ -257,9 +300,9 @@ def run_chunk(pts) -> list[dict]:
             dt = choose_dt(sc.plant, sc.controller, sc.reference, sc.disturbance, T=s.T, x0=sc.x0,
                            nominal=sc.nominal).dt
             dt = float(np.floor(dt / 10 ** np.floor(np.log10(dt) - 2)) * 10 ** np.floor(np.log10(dt) - 2))
-        key = (s.T, tuple(sc.disturbance.edges(s.T)), tuple(t for t, _ in sc.plant_changes), dt)
+        key = (s.T, tuple(sc.disturbance.edges(s.T)), tuple(t for t, _ in sc.plant_changes), dt, layout(sc))
         groups.setdefault(key, []).append((sc, row))
-    for (T, _, _, dt), members in groups.items():
+    for (T, _, _, dt, _), members in groups.items():
         bruns = [BatchRun(sc.plant, sc.controller, sc.reference, sc.disturbance, sc.x0,
                           plant_changes=tuple(sc.plant_changes), nominal=sc.nominal) for sc, _ in members]
         try:
@@ -284,6 +327,47 @@ def run_chunk(pts) -> list[dict]:
     return rows
 
 
+def tune_points(pts, *, budget: int, popsize: int, seed: int, weight: float, out: Path, progress=False):
+    """Each point's law tuned on its scenario with the same budget of evaluations (stability/tuning.py); the
+    tuned points (their gains written out), cached in out/tuned/ so that a rerun reads them back."""
+    from ..controllers.registry import get
+    from ..stability.tuning import tune
+    from .sweep import warn
+    from tqdm import tqdm
+    folder = out / "tuned"
+    folder.mkdir(parents=True, exist_ok=True)
+    res = []
+    bar = tqdm(total=len(pts), desc="compare: tuning", unit="pair", disable=not progress, file=sys.stderr)
+    for p in pts:
+        law = get(p["controller"])
+        bar.set_postfix_str(f"{p['controller']} on {p['scenario']}")
+        key = hashlib.sha1(json.dumps({"tune": VERSION, "law": [law.id, law.version], "data": p["data"],
+                                       "budget": budget, "popsize": popsize, "seed": seed, "weight": weight},
+                                      sort_keys=True, default=str).encode()).hexdigest()[:16]
+        f = folder / f"{key}.json"
+        if f.is_file():
+            doc = json.loads(f.read_text())
+        else:
+            try:
+                r = tune(p["data"], budget=budget, popsize=popsize, seed=seed, weight=weight, progress=False)
+                doc = {"data": r.data, "cost": r.cost, "start_cost": r.start_cost, "evaluations": r.evaluations,
+                       "floquet": r.floquet, "gains": r.gains, "error": ""}
+            except ValueError as exc:          # no candidate passed: the rule's gains stay, and the reason is kept
+                doc = {"data": p["data"], "cost": math.nan, "start_cost": math.nan, "evaluations": budget,
+                       "floquet": math.nan, "gains": {}, "error": str(exc).splitlines()[0]}
+                warn(f"compare: tuning {law.title} on {p['scenario']}: {doc['error']}")
+            from ..report.outputs import dumps
+            tmp = f.with_suffix(".tmp")
+            tmp.write_text(dumps(doc))
+            tmp.replace(f)
+        rid = hashlib.sha1(json.dumps({"compare": VERSION, "tuned": key, "data": doc["data"]}, sort_keys=True,
+                                      default=str).encode()).hexdigest()[:16]
+        res.append({**p, "data": doc["data"], "run_id": rid, "tuning": doc})
+        bar.update(1)
+    bar.close()
+    return res
+
+
 def check_sizes(scenarios, controllers, T: float) -> None:
     """Refuse (SizeError, one line naming --T) a comparison whose runs the size guard would refuse, before any
     work: each scenario's runs at its dt (the batch records e and u of every controller's run)."""
@@ -293,7 +377,7 @@ def check_sizes(scenarios, controllers, T: float) -> None:
         dt = sim.get("dt")
         if dt is None:
             continue                           # an automatic step: sized by the engine itself
-        n = 2
+        n = 2 if s.data is None else build(scenario_data(s, T), s.name).plant.n
         check_run(T, float(dt), floats_per_record=record_floats(n) + 2 * n * len(controllers),
                   record_every=int(sim.get("record_every", 1)), key="--T")
 
@@ -309,42 +393,27 @@ class CompareResult:
     wall_s: float             # the runs and the table (JIT compilation included), before the outputs are drawn
     files: list
     scenarios: list = field(default_factory=list)
+    tuned: object = None      # with tuning (arms): (runs, league, overall) after the same budget per (law, arm)
+    tuning: dict = field(default_factory=dict)   # the tuning's settings (budget, population, seed, weight)
 
 
-def run_compare(out, *, controllers=None, scenarios=None, T: float = 3.0, dask_address: str | None = None,
-                progress: bool = True, chunk: int | None = None, client=None, write: bool = True) -> CompareResult:
-    """Run every (scenario, controller) not already in ``out``; write league.md, league.csv, compare.html
-    and runs.parquet.  Names, T, ``out`` and the Dask scheduler are checked before anything is written."""
+def _run_points(pts, parts, progress_desc, progress, client, chunk):
+    """Run every point not already in ``parts`` (resumable, as sweeps); returns the consolidated table and the
+    number of runs done now."""
     from tqdm import tqdm
 
-    from ..report.outputs import check_out_dir
-    from ..simulation.limits import check_points
-    from .sweep import _consolidate, _Lock, _write_part, connect_dask, finished_ids, set_aside_damaged
-    t_start = time.perf_counter()
-    ctrls, scs = check_names(controllers, scenarios)
-    if not (isinstance(T, (int, float)) and math.isfinite(T) and T > 0):
-        raise ValueError(f"--T: must be a positive duration in s, got {T!r}")
-    out = check_out_dir(out)
-    pts = points(ctrls, scs, T)
-    check_points(len(pts), key="compare")
-    check_sizes(scs, ctrls, T)                 # the size guard, before anything is written
-    chunk = chunk or len(scs)
-    own_client = client is None and dask_address
-    if own_client:
-        client = connect_dask(dask_address)
-    pq = out / "runs.parquet"
-    parts = out / "runs.parquet.parts"
-    bar = tqdm(total=len(pts), desc="compare", unit="run", disable=not progress, file=sys.stderr)
+    from .sweep import _consolidate, _Lock, _write_part, finished_ids, set_aside_damaged
+    pq = parts.with_name(parts.name.removesuffix(".parts"))
+    bar = tqdm(total=len(pts), desc=progress_desc, unit="run", disable=not progress, file=sys.stderr)
     new = 0
     try:
-        out.mkdir(parents=True, exist_ok=True)
         with _Lock(parts, pq):
             for f in parts.glob(".*.tmp"):
                 f.unlink(missing_ok=True)
             set_aside_damaged(parts)
             done = finished_ids(parts)
             start = len(list(parts.glob("part-*.parquet")))
-            todo = [p for p in pts if p["run_id"] not in done]
+            todo = [{k: v for k, v in p.items() if k != "tuning"} for p in pts if p["run_id"] not in done]
             bar.update(len(pts) - len(todo))
             chunks = [todo[i:i + chunk] for i in range(0, len(todo), chunk)]
             if client is not None:
@@ -368,16 +437,79 @@ def run_compare(out, *, controllers=None, scenarios=None, T: float = 3.0, dask_a
         raise
     finally:
         bar.close()
+    ids = [p["run_id"] for p in pts]
+    return df.set_index("run_id").loc[ids].reset_index(), new      # this call's runs, in the order of the points
+
+
+def run_compare(out, *, controllers=None, scenarios=None, T: float | None = None, dask_address: str | None = None,
+                progress: bool = True, chunk: int | None = None, client=None, write: bool = True, robots=None,
+                tune_budget: int = 0, tune_popsize: int = 8, tune_seed: int = 0,
+                tune_weight: float = 0.1) -> CompareResult:
+    """Run every (scenario, controller) not already in ``out``; write league.md, league.csv, compare.html
+    and runs.parquet.  Names, T, ``out`` and the Dask scheduler are checked before anything is written.
+
+    ``robots``: compare across arms instead of the paper's scenario set (robot_scenarios: each robot's task,
+    or a URDF scenario as it is), every law at its design rule's gains; with ``tune_budget`` > 0 evaluations,
+    a second league after tuning each (law, arm) with that budget (stability/tuning.py, the same for all)."""
+    from ..report.outputs import check_out_dir
+    from ..simulation.limits import check_points
+    from .sweep import connect_dask
+    t_start = time.perf_counter()
+    if robots and scenarios:
+        raise ValueError("--robots: compares arms on their own tasks; leave --scenarios out (they are the paper "
+                         "arm's)")
+    if T is not None and not (isinstance(T, (int, float)) and math.isfinite(T) and T > 0):
+        raise ValueError(f"--T: must be a positive duration in s, got {T!r}")
+    if robots:
+        from ..scenarios.task import T_TASK
+        T = float(T_TASK if T is None else T)
+        ctrls, _ = check_names(controllers, None)
+        scs = robot_scenarios(robots, T)
+    else:
+        T = 3.0 if T is None else float(T)
+        if tune_budget:
+            raise ValueError("--tune-budget: the tuned league is for --robots (the paper's set has its tuned "
+                             "table in docs/controllers.md)")
+        ctrls, scs = check_names(controllers, scenarios)
+    if tune_budget:
+        from ..stability.tuning import check_tune_options
+        check_tune_options(weight=tune_weight, budget=tune_budget, popsize=tune_popsize)
+    out = check_out_dir(out)
+    pts = points(ctrls, scs, T)
+    check_points(len(pts), key="compare")
+    check_sizes(scs, ctrls, T)                 # the size guard, before anything is written
+    for s in scs:
+        if s.data is not None:
+            build(scenario_data(s, T), s.name)         # a robot that cannot be built: one line, nothing written
+    chunk = chunk or len(scs)
+    own_client = client is None and dask_address
+    if own_client:
+        client = connect_dask(dask_address)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        df, new = _run_points(pts, out / "runs.parquet.parts", "compare", progress, client, chunk)
+        tuned = None
+        if tune_budget:
+            tpts = tune_points(pts, budget=tune_budget, popsize=tune_popsize, seed=tune_seed, weight=tune_weight,
+                               out=out, progress=progress)
+            tdf, tnew = _run_points(tpts, out / "tuned.parquet.parts", "compare (tuned)", progress, client, chunk)
+            tdf["evaluations"] = [p["tuning"]["evaluations"] for p in tpts]
+            tdf["tuned_gains"] = [json.dumps(p["tuning"]["gains"]) for p in tpts]
+            tdf["tuning_error"] = [p["tuning"]["error"] for p in tpts]
+            new += tnew
+            tl, to = league_table(tdf, ctrls, scs)
+            tuned = (tdf, tl, to)
+    finally:
         if own_client:
             client.close()
-    ids = [p["run_id"] for p in pts]
-    df = df.set_index("run_id").loc[ids].reset_index()      # this call's runs, in the order of the points
     league, overall = league_table(df, ctrls, scs)
     wall = time.perf_counter() - t_start
-    files = [pq]
+    files = [out / "runs.parquet"] + ([out / "tuned.parquet"] if tuned else [])
+    settings = dict(budget=tune_budget, popsize=tune_popsize, seed=tune_seed, weight=tune_weight) if tuned else {}
     if write:
-        files += write_outputs(out, league, overall, df, scs, T=T, wall_s=wall, new_runs=new, controllers=ctrls)
-    return CompareResult(df, league, overall, new, wall, files, scs)
+        files += write_outputs(out, league, overall, df, scs, T=T, wall_s=wall, new_runs=new, controllers=ctrls,
+                               tuned=tuned, tuning=settings)
+    return CompareResult(df, league, overall, new, wall, files, scs, tuned, settings)
 
 
 # ---- the league table
@@ -466,33 +598,74 @@ def overall_markdown(overall, scenarios) -> str:
     return "\n".join(lines)
 
 
-def league_markdown(league, overall, scenarios, *, T: float, wall_s: float | None = None) -> str:
-    lines = ["# flexjoint compare: league table", "",
-             f"T = {T:g} s; {len(overall)} controllers; {len(scenarios)} scenarios"
-             + (f"; the runs took {wall_s:.1f} s of wall time" if wall_s is not None else "") + ".", "", RANKING, "",
-             "## Overall", "", overall_markdown(overall, scenarios)]
+def _scenario_tables(league, scenarios, level="##") -> list[str]:
     head = " | ".join(md_cell(f"{lab} ({unit})") for _, lab, unit in METRICS)
+    lines = []
     for s in scenarios:
-        lines += ["", f"## {s.name}: {s.title}", "", f"{s.what[0].upper() + s.what[1:]}.", "",
+        lines += ["", f"{level} {s.name}: {s.title}", "", f"{s.what[0].upper() + s.what[1:]}.", "",
                   f"| rank | controller | {head} | score | diverged |", "|---" * (4 + len(METRICS)) + "|"]
         for r in league[league["scenario"] == s.name].to_dict("records"):
             vals = " | ".join(f"{fmt(r[m])} ({r['rank_' + m]})" for m, _, _ in METRICS)
             lines.append(f"| {r['rank']} | {md_cell(r['title'])} | {vals} | {r['score']:.2f} | "
                          f"{md_cell(outcome(r))} |")
+    return lines
+
+
+def tuning_markdown(league, tuned_league, tuned_runs, scenarios) -> str:
+    """Per (arm, law): RMS(e) and max |u| at the rule's gains and after tuning, and the evaluations spent."""
+    lines = ["| arm | controller | RMS(e) rule (rad) | RMS(e) tuned (rad) | max abs(u) rule (Nm) | max abs(u) tuned "
+             "(Nm) | evaluations |", "|---" * 7 + "|"]
+    for s in scenarios:
+        a = league[league["scenario"] == s.name].set_index("controller")
+        b = tuned_league[tuned_league["scenario"] == s.name].set_index("controller")
+        ev = tuned_runs[tuned_runs["scenario"] == s.name].set_index("controller")["evaluations"]
+        for c in a.index:
+            lines.append(f"| {s.name} | {md_cell(a.loc[c, 'title'])} | {fmt(a.loc[c, 'rms_e'])} | "
+                         f"{fmt(b.loc[c, 'rms_e'])} | {fmt(a.loc[c, 'max_u'])} | {fmt(b.loc[c, 'max_u'])} | "
+                         f"{int(ev.loc[c])} |")
+    return "\n".join(lines)
+
+
+def league_markdown(league, overall, scenarios, *, T: float, wall_s: float | None = None, tuned=None,
+                    tuning=None) -> str:
+    what = "arms" if any(s.data is not None for s in scenarios) else "scenarios"
+    lines = ["# flexjoint compare: league table", "",
+             f"T = {T:g} s; {len(overall)} controllers; {len(scenarios)} {what}"
+             + (f"; the runs took {wall_s:.1f} s of wall time" if wall_s is not None else "") + ".", "", RANKING, "",
+             "## Overall" + (", every law at its design rule's gains" if tuned is not None else ""), "",
+             overall_markdown(overall, scenarios)]
+    if tuned is None:
+        lines += _scenario_tables(league, scenarios)
+    else:
+        truns, tleague, toverall = tuned
+        lines += ["", f"## Overall after tuning: {tuning['budget']} evaluations per (law, arm), population "
+                  f"{tuning['popsize']}, seed {tuning['seed']}, cost weight {tuning['weight']} (flexjoint tune)", "",
+                  overall_markdown(toverall, scenarios), "", "## Rule and tuned, side by side", "",
+                  tuning_markdown(league, tleague, truns, scenarios), "", "## At the design rule's gains"]
+        lines += _scenario_tables(league, scenarios, "###")
+        lines += ["", "## After tuning"]
+        lines += _scenario_tables(tleague, scenarios, "###")
     lines += ["", "Metric ranks in brackets. RMS(e): eq. (71) over the whole run. max |e| and the RMS of u above "
               f"50 Hz: from t = {min(T_TRANSIENT, T / 2):g} s on. max |u|: over the whole run."]
     return "\n".join(lines) + "\n"
 
 
 def write_outputs(out: Path, league, overall, runs, scenarios, *, T: float, wall_s: float, new_runs: int,
-                  controllers=None) -> list:
+                  controllers=None, tuned=None, tuning=None) -> list:
     """league.md, league.csv and compare.html, staged and moved into ``out``."""
     from ..report.compare_html import compare_html
     from ..report.outputs import staged
-    md = league_markdown(league, overall, scenarios, T=T, wall_s=wall_s)
+    md = league_markdown(league, overall, scenarios, T=T, wall_s=wall_s, tuned=tuned, tuning=tuning)
+    table = league if tuned is None else _both(league, tuned[1])
     with staged(Path(out)) as (tmp, written):
         (tmp / "league.md").write_text(md)
-        league.to_csv(tmp / "league.csv", index=False)
+        table.to_csv(tmp / "league.csv", index=False)
         (tmp / "compare.html").write_text(compare_html(league, overall, runs, scenarios, T=T, wall_s=wall_s,
-                                                       new_runs=new_runs, controllers=controllers))
+                                                       new_runs=new_runs, controllers=controllers, tuned=tuned,
+                                                       tuning=tuning))
     return written
+
+
+def _both(league, tuned_league):
+    import pandas as pd
+    return pd.concat([league.assign(gains="rule"), tuned_league.assign(gains="tuned")], ignore_index=True)
