@@ -79,7 +79,6 @@ BAD_URDFS = [
     (dict(lo="5"), r"joint 'j1': limit lower = 5 is above upper = 3"),
     (dict(vel="-1"), r"joint 'j1': limit velocity = -1 is negative"),
     (dict(jt="planar"), r"joint 'j1' is a planar joint \(URDF type=\"planar\"\)"),
-    (dict(jt="continuous"), r"joint 'j1' is a continuous joint \(URDF type=\"continuous\"\)"),
     (dict(jt="prismatic"), r"joint 'j1' is a prismatic joint \(URDF type=\"prismatic\"\)"),
     (dict(jt="hinge"), r"joint 'j1': type='hinge' is not a URDF joint type"),
     (dict(jt="fixed"), r"the robot has no joint that moves \(every joint is fixed\)"),

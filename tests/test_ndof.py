@@ -212,8 +212,7 @@ def test_refuses_other_joints_and_unknown_locks(tmp_path):
     with pytest.raises(ValueError, match="'rail'") as e:
         load_urdf(urdf)
     assert "\n" not in str(e.value)
-    with pytest.raises(ValueError, match="'spin'.*continuous") as e:
-        load_urdf(urdf, locked=("rail",))
-    assert "\n" not in str(e.value)
+    wheel = load_urdf(urdf, locked=("rail",))              # a continuous joint: an unbounded revolute one
+    assert wheel.n == 1 and wheel.joint_names == ("spin",) and (wheel.lower, wheel.upper) == ((-np.inf,), (np.inf,))
     with pytest.raises(ValueError, match="no joint named 'nope'"):
         load_urdf(urdf, locked=("nope",))

@@ -82,6 +82,16 @@ def _positive(kind=float):
     return conv
 
 
+def _count(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 0, got {text!r}")
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return v
+
+
 def _finite(text):
     try:
         v = float(text)
@@ -160,7 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="compare across arms instead: comma list of packaged robots (two-link, three-link, panda), "
                          "URDF / MJCF files (each gets the out-of-the-box task) or scenario files / packaged "
                          "robot scenarios (run as they are); every law at its design rule's gains")
-    pm.add_argument("--tune-budget", type=_positive(int), default=None,
+    pm.add_argument("--tune-budget", type=_count, default=None,
                     help="with --robots: a second league after tuning each (law, arm) with this many evaluations "
                          "(flexjoint tune; default 40, 0 for none)")
     pm.add_argument("--tune-popsize", type=_positive(int), default=8, help="tuning population (default 8, >= 5)")

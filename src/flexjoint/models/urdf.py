@@ -283,7 +283,7 @@ class ArmModel:
                                  f"lock it (locked=) or change the URDF")
             axis = _REVOLUTE[kind]
             if axis is None:
-                axis = tuple(float(x) for x in np.asarray(jm.extract().axis).ravel())
+                axis = _unaligned_axis(model, j, jm)
                 axis = tuple(float(x) for x in np.asarray(axis) / np.linalg.norm(axis))
             if jm.idx_v != j - 1:
                 raise ValueError(f"joint {names[j]!r}: unexpected velocity index {jm.idx_v}")
@@ -314,6 +314,18 @@ class ArmModel:
 
 
 _HELPER = []       # [the helper's Popen or None] once this process has looked at the cache (once is enough)
+
+
+def _unaligned_axis(model, j: int, jm) -> tuple:
+    """The axis of an unaligned revolute joint: its model's ``axis``, or (the unbounded one, whose binding has
+    none) the angular part of its constant motion subspace S = (0, axis)."""
+    try:
+        return tuple(float(x) for x in np.asarray(jm.extract().axis).ravel())
+    except AttributeError:
+        pin = _pin()
+        data = model.createData()
+        pin.forwardKinematics(model, data, pin.neutral(model))
+        return tuple(float(x) for x in np.asarray(data.joints[j].S).ravel()[3:6])
 
 
 def pinocchio_configuration(model, q) -> np.ndarray:

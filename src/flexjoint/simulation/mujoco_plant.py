@@ -450,7 +450,7 @@ CONTROL_RATE_DEFAULT = 1e4
 
 
 def simulate_physics(physics, control_rate, plant, controller, reference, disturbance=None, *, T, dt, x0,
-                     record_every, blowup, settings, plant_changes, sampled, nominal) -> SimResult:
+                     record_every, blowup, settings, plant_changes, sampled, nominal, progress=None) -> SimResult:
     """simulate(..., physics=, control_rate=) for a physics other than ours: checks, then :func:`simulate_mujoco`."""
     if physics not in ("ours", "mujoco"):
         raise ValueError(f"physics: must be 'ours' or 'mujoco', got {physics!r}")
@@ -467,7 +467,8 @@ def simulate_physics(physics, control_rate, plant, controller, reference, distur
                          f"got {np.size(x0)}")
     return simulate_mujoco(plant, controller, reference, disturbance, T=T, dt=dt,
                            control_rate=CONTROL_RATE_DEFAULT if control_rate is None else control_rate,
-                           nominal=nominal, x0=x0, record_every=record_every, blowup=blowup, settings=settings)
+                           nominal=nominal, x0=x0, record_every=record_every, blowup=blowup, settings=settings,
+                           progress=progress)
 
 
 def mujoco_open_loop(plant, t, u, tau_d=None, *, x0=None, hold: str = "average", l2: float = 1.0) -> np.ndarray:

@@ -496,6 +496,7 @@ def run_compare(out, *, controllers=None, scenarios=None, T: float | None = None
             tdf["evaluations"] = [p["tuning"]["evaluations"] for p in tpts]
             tdf["tuned_gains"] = [json.dumps(p["tuning"]["gains"]) for p in tpts]
             tdf["tuning_error"] = [p["tuning"]["error"] for p in tpts]
+            tdf.to_parquet(out / "tuned.parquet", index=False)     # with what each tuning spent and found
             new += tnew
             tl, to = league_table(tdf, ctrls, scs)
             tuned = (tdf, tl, to)
