@@ -222,6 +222,17 @@ def test_a_reference_beyond_the_effort_limits_is_refused_before_running(arm4, tm
     assert unset(sc.controller) == []
 
 
+def test_joints_too_soft_for_the_task_are_said_in_one_line(arm4):
+    """Joints so soft that the rules' bandwidth falls below six times the reference's frequency: the build
+    warns in one line (the laws miss the 1 % bar there, docs/controllers.md); a stiff arm does not."""
+    import warnings
+    with pytest.warns(UserWarning, match=r"joint 1's fast frequency .* allows a slow-loop bandwidth of 8.7 rad/s"):
+        build(task_data(str(arm4), J=ARM4_J, K=300.0, T=0.2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        build(task_data(str(arm4), J=ARM4_J, K=ARM4_K, T=0.2))
+
+
 # ---- item 3: check ----------------------------------------------------------------------------------------
 #: the Panda's 2 s period makes its Floquet test 43 runs of 2 s: here its reference runs 4 times faster (0.5 s)
 FASTER = {"panda-flexible": ["reference.omega=12.566370614359172"]}

@@ -45,6 +45,9 @@ SAMPLES = 48
 HORIZON = 4.0
 #: the fraction of a URDF effort limit that the predicted torque may use: the rest is for the feedback
 EFFORT_SHARE = 0.9
+#: omega_s / the reference's highest frequency below which the rules' tracking falls short of 1 % of the
+#: amplitude (measured on a softened 4-DOF arm, docs/controllers.md 'Out of the box'): a one-line warning
+TRACKING_RATIO = 6.0
 
 
 class _Probe:
@@ -206,6 +209,31 @@ def check_effort(title: str, d: DesignPoint) -> None:
                          "'Design rules')")
 
 
+def reference_omega(reference) -> float | None:
+    """The highest frequency (rad/s) of a sum-of-sines reference's terms with an amplitude, or None."""
+    om, amp = getattr(reference, "omega", None), getattr(reference, "amplitude", None)
+    if om is None or amp is None:
+        return None
+    om, amp = np.atleast_2d(np.asarray(om, float)), np.atleast_2d(np.asarray(amp, float))
+    live = np.abs(om[np.broadcast_to(amp, om.shape) != 0])
+    return float(live.max()) if live.size else None
+
+
+def check_tracking(title: str, d: DesignPoint) -> None:
+    """A one-line warning when the joints are too soft for the rules to follow the reference closely: the slow
+    bandwidth omega_s (DR2), held below its cap by the slowest joint, below TRACKING_RATIO times the reference's
+    highest frequency."""
+    w = reference_omega(d.reference)
+    if w is None or w <= 0 or d.omega_s >= TRACKING_RATIO * w or d.omega_s >= OMEGA_S_MAX:
+        return                        # fast enough, or capped by the rule rather than held down by a soft joint
+    import warnings
+    i = int(np.argmin(d.omega_f))
+    warnings.warn(f"controller: {title}'s design rule: joint {i + 1}'s fast frequency {d.omega_f[i]:.3g} rad/s "
+                  f"allows a slow-loop bandwidth of {d.omega_s:.3g} rad/s, {d.omega_s / w:.2g} times the "
+                  f"reference's {w:.3g} rad/s (below {TRACKING_RATIO:g}): expect a tracking error well above 1 % "
+                  "of the amplitude (docs/controllers.md, 'Out of the box')", stacklevel=3)
+
+
 def resolve(spec, plant, q0=None, reference=None, T=None, x0=None, control_rate=None):
     """``spec`` with every gain it leaves unset (None) set by its law's design rule for ``plant`` (the model the
     law is built from) at the start pose ``q0``; the rule's torque check refuses (ValueError, one line) a
@@ -219,6 +247,7 @@ def resolve(spec, plant, q0=None, reference=None, T=None, x0=None, control_rate=
     d = design_point(plant, q0, reference, T, x0, control_rate)
     gains = law.design(spec, d)
     check_effort(law.title, d)
+    check_tracking(law.title, d)
     return replace(spec, **{k: _plain(v) for k, v in gains.items() if k in missing})
 
 
