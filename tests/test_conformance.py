@@ -5,7 +5,7 @@ The checks live in the package (flexjoint/conformance: ``flexjoint conform LAW``
 this module is imported (``registry.names()``), so that a law gets the whole suite by being registered.
 Every law runs with its default parameters on the paper's two-link arm (FlexibleJointPlant(two_link(),
 K=1e4), section6_reference(), section6_disturbance()), or with the controller of a packaged scenario named
-like the law (conformance/cases.py); on the 3-link arm and the Panda with ARM_GAINS.
+like the law (conformance/cases.py); every gain left unset is set by the law's design rule for the case.
 
 History of what these checks caught: a stride dropped from one gain read of pd-gravity (the batch check;
 its members differ by +-5 % in every float gain, with equal gains it would not have been); a velocity

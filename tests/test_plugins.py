@@ -90,7 +90,7 @@ def test_an_installed_plugin_is_known_to_every_command(installed, tmp_path):
             [installed])
     assert p.returncode == 0, p.stderr
     p = cli(["check", str(sc), "--no-floquet"], [installed])
-    assert "motor PD has none" in p.stderr, p.stderr           # known (it has no stability conditions to check)
+    assert p.returncode == 0 and "motor PD has none, so the Floquet test decides" in p.stdout, p.stdout + p.stderr
     p = cli(["conform", "motor-pd", "--robot", "two-link", "--check", "reference,registry"], [installed])
     assert p.returncode == 0 and "result: conforms" in p.stdout, p.stdout + p.stderr
     # the Python API: the registry imports the entry point on its first question

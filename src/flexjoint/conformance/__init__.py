@@ -26,7 +26,7 @@ import time
 
 from ..controllers import registry
 from . import checks as _c
-from .cases import ARM_GAINS, ROBOTS, Case, robot_case
+from .cases import RATE, ROBOTS, Case, robot_case
 from .model import RigidReference
 from .oracle import Oracle, Point
 
@@ -144,5 +144,5 @@ def parametrize(law: str, robots=None, checks=None):
     return pytest.mark.parametrize("robot,check", pairs, ids=[f"{r}-{c}" for r, c in pairs])
 
 
-__all__ = ["ARM_GAINS", "CHECKS", "ONCE", "ROBOTS", "Case", "Oracle", "Point", "RigidReference", "assert_conforms",
+__all__ = ["CHECKS", "ONCE", "ROBOTS", "Case", "Oracle", "Point", "RigidReference", "assert_conforms",
            "case", "cases", "check", "parametrize", "robot_case", "run_case"]

@@ -1,9 +1,11 @@
 """The robots the conformance checker runs a law on: the paper's two-link arm, the 3-link arm, the Panda, and any
 URDF or MJCF file (docs/extending.md, 'Conformance').
 
-A case is a plant, a reference and two disturbances, and the law's parameters for that robot: its defaults,
-or on the two-link arm the controller of a packaged scenario named like the law (a law whose defaults are not
-meant for the paper's arm ships its tuned gains there), or the gains of :data:`ARM_GAINS` on the other arms.
+A case is a plant, a reference and two disturbances, and the law's parameters for that robot: on the two-link
+arm the controller of a packaged scenario named like the law (a law whose defaults are not meant for the
+paper's arm ships its tuned gains there), else its defaults, every gain they leave unset set by the law's
+design rule for the case's plant, start pose q = 0, reference and the user loop's rate :data:`RATE`
+(docs/controllers.md, 'Design rules'), so that every engine and the reference see the same gains.
 """
 from __future__ import annotations
 
@@ -20,9 +22,8 @@ from ..simulation.reference import SumOfSines
 #: the robots every law is checked on
 ROBOTS = ("two-link", "three-link", "panda")
 
-#: gains for the arms where a law's defaults are the paper's two-link tuning: RA-OFTC with K_s = 80 diverges on
-#: both (measured: 0.29 s on the 3-link arm, 0.04 s on the Panda); K_s = 20 tracks on both
-ARM_GAINS = {"ra-oftc": dict(Ks=20.0)}
+#: the controller rate (Hz) of the checks' user loop and Sampled engine, which the design rule designs for
+RATE = 2000
 
 
 @dataclass
@@ -58,7 +59,9 @@ class Case:
                 sc = build(packaged_data(name), f"packaged:{name}")
                 if type(sc.controller) is law.spec:
                     return sc.controller
-        return law.spec(**self.gains.get(name, {}))
+        from ..controllers.design import resolve
+        return resolve(law.spec(**self.gains.get(name, {})), self.plant, np.zeros(self.n), reference=self.ref,
+                       control_rate=RATE)
 
 
 def two_link_case() -> Case:
@@ -74,7 +77,7 @@ def arm_case(arm, label: str, J=0.1, K=1e4) -> Case:
     ref = SumOfSines([[0.2]] * n, [[float(w)] for w in rng.uniform(4.0, 8.0, n)], [[0.0]] * n, (0.0,) * n)
     dist = Disturbance(n=n, pulses=(Pulse(0.05, 0.1, tuple(rng.uniform(-3, 3, n))),))
     pulse = Disturbance(n=n, pulses=(Pulse(0.0041, 0.0077, tuple(rng.uniform(-3, 3, n))),))
-    return Case(label, plant, ref, dist, pulse, dict(ARM_GAINS))
+    return Case(label, plant, ref, dist, pulse)
 
 
 def check_robot(robot: str) -> str:

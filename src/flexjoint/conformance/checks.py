@@ -38,10 +38,11 @@ from ..simulation.batch import BatchRun, run_batch
 from ..simulation.engine import closed_loop_rhs, initial_controller_state
 from ..simulation.result import state_names
 from ..simulation.sampled import Sampled, Sensors
+from .cases import RATE
 
 T_RUN, DT = 0.2, 1e-4                 # the engine run of the shape / determinism / derivative checks
 H = 1e-4                              # plant step of the user loop and of the Sampled engine
-RATE, T_LOOP = 2000, 0.05             # controller rate (Hz) and length of the user-loop check
+T_LOOP = 0.05                         # length of the user-loop check (its controller rate: cases.RATE)
 DT_BATCH = 2e-4
 K_BATCH = (1e4, 7e3, 1.5e4)           # stiffness of the batch members (scaled by the case's own)
 T_NOJIT = 0.02

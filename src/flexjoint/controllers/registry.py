@@ -88,6 +88,8 @@ class Law:
     on_grid: Callable | None = None   # (spec, stage times, sampled) -> spec for one run of simulate(): a law whose
                                       # parameters depend on the run's time grid (a tabulated u(t)), or None
     reference: Reference | None = None   # the law's equations in plain numpy (the conformance checker's oracle)
+    design: Callable | None = None    # (spec, controllers.design.DesignPoint) -> {field: value}: the design rule that
+                                      # sets every gain left None from the arm it is given (docs/controllers.md)
     description: str = ""
     references: str = ""
     id: int = field(default=0)
