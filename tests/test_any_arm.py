@@ -315,28 +315,28 @@ def test_tune_works_for_every_law_on_an_arm(law):
 # ---- item 5: gains stay with their law --------------------------------------------------------------------
 @pytest.fixture
 def clash_law(tmp_path):
-    """docs/extending.md's worked example, registered here: a joint PD whose gains are named like RA-OFTC's
+    """docs/extending.md's worked example, registered here: a motor PD whose gains are named like RA-OFTC's
     (KP, KD).  Taken out of the registry again afterwards, so that no other test sees it."""
     import importlib.util
     import sys
     text = (Path(__file__).resolve().parents[1] / "docs" / "extending.md").read_text()
-    i = text.index("# joint_pd.py:")
-    (tmp_path / "joint_pd.py").write_text(text[i:text.index("```", i)])
-    fresh = "joint-pd" not in registry.names()
+    i = text.index("# motor_pd.py:")
+    (tmp_path / "motor_pd.py").write_text(text[i:text.index("```", i)])
+    fresh = "motor-pd" not in registry.names()
     if fresh:
-        spec = importlib.util.spec_from_file_location("joint_pd", tmp_path / "joint_pd.py")
+        spec = importlib.util.spec_from_file_location("motor_pd", tmp_path / "motor_pd.py")
         mod = importlib.util.module_from_spec(spec)
-        sys.modules["joint_pd"] = mod
+        sys.modules["motor_pd"] = mod
         spec.loader.exec_module(mod)
-    yield registry.get("joint-pd")
+    yield registry.get("motor-pd")
     if fresh:
-        law = registry._BY_NAME.pop("joint-pd")
+        law = registry._BY_NAME.pop("motor-pd")
         registry._BY_ID.pop(law.id, None)
-        sys.modules.pop("joint_pd", None)
+        sys.modules.pop("motor_pd", None)
 
 
 def test_a_law_only_ever_gets_its_own_gains(clash_law, tmp_path, capsys):
-    """docs/extending.md's joint PD, whose gains are named like RA-OFTC's (KP, KD), gets its own defaults in a
+    """docs/extending.md's motor PD, whose gains are named like RA-OFTC's (KP, KD), gets its own defaults in a
     sweep, check, tune, compare and the conformance suite's scenario, never RA-OFTC's KP = 1, KD = 0.01; RAC
     keeps the gains it shares with RA-OFTC by definition (section 6); --set controller.kind switches the law
     and says so in one line."""
@@ -345,27 +345,27 @@ def test_a_law_only_ever_gets_its_own_gains(clash_law, tmp_path, capsys):
     from flexjoint.studies.sweep import SweepSpec, _for_controller, iter_points, run_sweep
     law = clash_law
     paper = set_path(packaged_data("paper"), "simulation.T", 0.2)
-    data, kept, dropped = switch_law(paper, "joint-pd")
+    data, kept, dropped = switch_law(paper, "motor-pd")
     assert kept == [] and "gains.KP" in dropped and "gains.KD" in dropped and "reading" in dropped
     assert build(data).controller == law.spec()                                 # the conformance suite's path
-    assert build(_for_controller(paper, "joint-pd")).controller == law.spec()
+    assert build(_for_controller(paper, "motor-pd")).controller == law.spec()
     rac = build(switch_law(paper, "rac")[0]).controller                          # shared by definition
     assert (rac.Ks, rac.KP, rac.KD) == (80.0, 1.0, 0.01)
-    spec = SweepSpec(paper, None, grid={"plant.stiffness": [1e4]}, controllers=["joint-pd"], name="clash")
+    spec = SweepSpec(paper, None, grid={"plant.stiffness": [1e4]}, controllers=["motor-pd"], name="clash")
     (pt,) = list(iter_points(spec))
     assert build(pt["data"]).controller == law.spec()
     df = run_sweep(spec, tmp_path / "s.parquet", progress=False)
     sc = build(pt["data"])
     r = simulate(sc.plant, law.spec(), sc.reference, sc.disturbance, **sc.simulate_kwargs())
     assert df["rms[all]"].iloc[0] == pytest.approx(rms(r.t, r.e), rel=1e-6)
-    assert build(points(["joint-pd"], [scenario("paper")], T=0.2)[0]["data"]).controller == law.spec()
+    assert build(points(["motor-pd"], [scenario("paper")], T=0.2)[0]["data"]).controller == law.spec()
     for cmd in ("check", "tune"):                                               # --controller of check and tune
-        assert _load_with_overrides("paper", [], "joint-pd").controller == law.spec()
+        assert _load_with_overrides("paper", [], "motor-pd").controller == law.spec()
     capsys.readouterr()
-    sc = _load_with_overrides("paper", ["controller.kind=joint-pd", "controller.gains.KP=300.0"])
+    sc = _load_with_overrides("paper", ["controller.kind=motor-pd", "controller.gains.KP=300.0"])
     assert sc.controller == law.spec(KP=300.0)                                   # a gain set with it stays
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "controller.kind = 'joint-pd'" in err[0] and "dropped RA-OFTC's own" in err[0]
+    assert len(err) == 1 and "controller.kind = 'motor-pd'" in err[0] and "dropped RA-OFTC's own" in err[0]
     assert main(["run", "paper", "--set", "controller.kind=rac", "--set", "simulation.T=0.05", "--out",
                  str(tmp_path / "rac")]) == 0
     err = capsys.readouterr().err

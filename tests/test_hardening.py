@@ -640,6 +640,15 @@ def test_random_controller_calls_are_clean_or_refused_leaving_the_state_as_a_twi
         np.testing.assert_array_equal(u, b)
         assert np.all(np.isfinite(u)) and np.all(np.isfinite(c.state))
         t = args["t"] + args["dt"]
-    # the next valid call returns what the twin returns
+    # the next call returns what the twin returns, or both refuse it alike (after an accepted dt = 2^40 s, a
+    # full-state law's t is so large that t + 1e-4 rounds to t: refused, "below the resolution of t")
     args = {**base, "t": t, "dt": 1e-4}
-    np.testing.assert_array_equal(c.step(**args), twin.step(**args))
+    try:
+        u = c.step(**args)
+    except ValueError as exc:
+        with pytest.raises(ValueError) as twin_exc:
+            twin.step(**args)
+        assert str(twin_exc.value) == str(exc) and "resolution of t" in str(exc), str(exc)
+        _same_view(_ctrl_view(c), _ctrl_view(twin))
+    else:
+        np.testing.assert_array_equal(u, twin.step(**args))

@@ -69,7 +69,7 @@ def test_closed_loop_rhs_is_the_derivative_a_run_integrates():
     from flexjoint import simulate
     sc = PaperScenario()
     plant, ref, dist = sc.plant(), sc.reference(), sc.disturbance()
-    spec = RAOFTC()
+    spec = RAOFTC.section6()      # gains given: spec.kernel and simulate pack the same law
     pp, lp, rp = plant.kernel(), spec.kernel(plant), ref.kernel()
     wl = work_layout(0, 2, 5, 1)
     xp = plant.rest_state(np.array([0.1, -0.2]))
