@@ -98,7 +98,8 @@ def load_plugin(target: str, origin: str = "--plugin") -> list[str]:
     before = dict(registry._BY_NAME)
     try:
         module = _import(target)
-    except PluginError:
+    except (PluginError, KeyboardInterrupt):
+        _undo(before)
         raise
     except BaseException as exc:                                  # noqa: BLE001 (SystemExit of a broken module too)
         _undo(before)
@@ -121,6 +122,9 @@ def _load_entry_point(ep) -> list[str]:
         obj = ep.load()
         if isinstance(obj, registry.Law) and obj.name not in registry._BY_NAME:
             registry.register(obj)
+    except KeyboardInterrupt:                                     # Ctrl-C while importing: the CLI's one line
+        _undo(before)
+        raise
     except BaseException as exc:                                  # noqa: BLE001
         _undo(before)
         raise PluginError(f"{label}: {_why(exc)}") from None
