@@ -137,6 +137,10 @@ def speed(name: str, T: float = 1.0, repeat: int = 5, say=print) -> dict:
     t_ = [0.0]
 
     def steps():
+        # each repeat from a fresh reset: under a frozen measurement the adaptation integrates, and three
+        # repeats of 2 s in a row diverge (RA-OFTC on the 3-link arm)
+        ctrl.reset(0.0, q, th, qd, thd)
+        t_[0] = 0.0
         for k in range(calls):
             t_[0] += Ts
             ctrl.step(t_[0], q, th, Ts, qdot=qd, thetadot=thd)

@@ -256,7 +256,7 @@ def reference_solution(T, quick=False):
     if quick:
         sc = PaperScenario()
         t0 = time.perf_counter()
-        r = simulate(sc.plant(), RAOFTC(), sc.reference(), sc.disturbance(), T=T, dt=1e-5)
+        r = simulate(sc.plant(), RAOFTC.section6(), sc.reference(), sc.disturbance(), T=T, dt=1e-5)
         return r.t, r.q, time.perf_counter() - t0, "our RK4 at dt = 1e-5 (it agrees with DOP853 at 1e-12 to 2e-14 rad)"
     print("reference: DOP853, rtol = atol = 1e-12 (minutes; cached afterwards) ...", file=sys.stderr, flush=True)
     t0 = time.perf_counter()
