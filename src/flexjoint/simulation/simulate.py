@@ -7,7 +7,7 @@ from .._errors import ArgumentTypeError
 from ..controllers.registry import law_of, law_of_spec
 from .disturbance import Disturbance
 from .._jit import call_with_dims
-from .engine import (STATUS_OK, allocate_outputs, initial_controller_state, law_dims, n_records, rk4_core, time_grid,
+from .engine import (STATUS_DIVERGED, STATUS_OK, allocate_outputs, initial_controller_state, law_dims, n_records, rk4_core, time_grid,
                      work_size)
 from .limits import check_run, record_floats
 from .result import DivergenceError, SimResult, state_names
@@ -58,12 +58,13 @@ def plant_segments(plant, plant_changes, bounds) -> np.ndarray:
 
 def simulate(plant, controller, reference, disturbance: Disturbance | None = None, *, T: float = 3.0,
              dt: float | None = None, x0=None, record_every: int = 1, blowup: float = BLOWUP,
-             settings: dict | None = None, rtol: float = 1e-6, plant_changes=(), sampled=None,
+             settings: dict | None = None, rtol: float | None = None, plant_changes=(), sampled=None,
              nominal=None, physics: str = "ours", control_rate: float | None = None,
-             progress: bool = False) -> SimResult:
-    """Run the closed loop from t = 0 to T with RK4 steps no longer than ``dt``.
+             progress: bool = False, method: str = "rk4", atol=None, keep_steps: bool = False) -> SimResult:
+    """Run the closed loop from t = 0 to T with RK4 steps no longer than ``dt`` (or error-controlled steps:
+    ``method``).
 
-    dt: None chooses it from the closed loop's eigenvalues and ``rtol``
+    dt: None chooses it from the closed loop's eigenvalues and ``rtol`` (default 1e-6)
     (simulation/stepsize.py); a dt beyond RK4's stability boundary is refused.
     x0: plant state (q, theta, q', theta'); default the rest state held against
     gravity at q(0) = 0 (docs/fidelity.md, 'Plant and section-6 model').  The controller state is reset from
@@ -78,6 +79,13 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     ``control_rate`` Hz, default 10 kHz, torque held; dt is MuJoCo's timestep: simulation/mujoco_plant.py).
     progress: a progress bar on stderr for a run on MuJoCo that takes more than 2 s (its loop is Python; our
     compiled engine runs a paper-sized run in milliseconds and shows none).
+    method: ``rk4`` (the default: fixed steps, bit-reproducible) or ``dopri5``: the Dormand-Prince 5(4) pair
+    with error control (simulation/adaptive.py), for a continuous run (no dt, no sampled); its local error
+    per step is held below atol + rtol |x| in each state entry's own unit (atol in rad for q and theta, rad/s
+    for their rates, the controller state's own units for its entries: a number for all or one per entry,
+    default 1e-6; rtol relative, default 1e-3), and it records on the grid the automatic RK4 step would have
+    (so rows keep their times), each row interpolated by the pair's dense output.  keep_steps (dopri5): the
+    accepted steps' end times in ``settings["simulation"]["step_ends"]``.
     Raises :class:`DivergenceError` on blow-up; a wrong type raises an ArgumentTypeError (a TypeError and a
     ValueError) naming the argument, before anything runs.
     """
@@ -85,7 +93,7 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     dt = real_number("dt", dt, "s", none_ok=True)
     control_rate = real_number("control_rate", control_rate, "Hz", none_ok=True)
     blowup = real_number("blowup", blowup, "")
-    rtol = real_number("rtol", rtol, "")
+    rtol = real_number("rtol", rtol, "", none_ok=True)
     if isinstance(record_every, (bool, np.bool_)) or not isinstance(record_every, (int, float, np.integer,
                                                                                     np.floating)):
         raise ArgumentTypeError(f"record_every: must be a positive integer, got {type(record_every).__name__} "
@@ -99,6 +107,8 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
                                 f"SumOfSines, Quintic, SampledReference), got {type(reference).__name__}")
     if disturbance is not None and not isinstance(disturbance, Disturbance):
         raise ArgumentTypeError(f"disturbance: must be a Disturbance or None, got {type(disturbance).__name__}")
+    from .adaptive import check_method
+    method = check_method(method)
     if not isinstance(physics, str):
         raise ArgumentTypeError(f"physics: must be 'ours' or 'mujoco', got {type(physics).__name__} {physics!r}")
     from ..controllers.design import resolve, unset
@@ -110,6 +120,23 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
         controller = resolve(controller, nominal or plant, x0=plant.rest_state(np.zeros(n)) if xs is None else xs,
                              reference=reference if getattr(reference, "n", n) == n else None, T=T,
                              control_rate=control_rate or (None if sampled is None else sampled.rate))
+    if method == "rk4" and atol is not None:
+        raise ValueError("simulation.atol: only method='dopri5' takes atol (RK4's automatic step follows rtol)")
+    if method == "rk4" and keep_steps:
+        raise ValueError("simulation.keep_steps: only method='dopri5' chooses steps; RK4's are in "
+                         "settings['simulation']['segments'] and ['steps']")
+    if method == "dopri5":
+        from .adaptive import ATOL, RTOL, check_tolerances
+        check_tolerances(RTOL if rtol is None else rtol, ATOL if atol is None else atol, None)   # before any run
+        if physics != "ours" or control_rate is not None:
+            raise ValueError("simulation.method: 'dopri5' runs on our engine only; use method='rk4' with "
+                             "physics='mujoco' or a control_rate")
+        if sampled is not None:
+            raise ValueError("simulation.method: 'dopri5' runs the continuous loop only; use method='rk4' "
+                             "with sampled control")
+        if dt is not None:
+            raise ValueError(f"simulation.dt: method='dopri5' chooses its own steps (rtol, atol); leave dt unset, "
+                             f"or use method='rk4' for dt = {dt:g} s")
     if physics != "ours" or control_rate is not None:
         from .mujoco_plant import simulate_physics
         return simulate_physics(physics, control_rate, plant, controller, reference, disturbance, T=T, dt=dt, x0=x0,
@@ -124,7 +151,11 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     bind = law_of_spec(controller).on_grid    # a law whose parameters depend on the run's time grid (open loop)
     choice = choose_dt(plant, controller if bind is None else bind(controller, np.zeros(1), sampled is not None),
                        reference, disturbance, T=T, nominal=nominal,
-                       x0=None if x0 is None else np.asarray(x0, float)[:plant.state_size], rtol=rtol)
+                       x0=None if x0 is None else np.asarray(x0, float)[:plant.state_size],
+                       rtol=rtol if method == "rk4" and rtol is not None else 1e-6)   # dopri5: the default grid
+    if method == "dopri5" and bind is not None:
+        raise ValueError(f"simulation.method: {law_of_spec(controller).name} depends on the run's time grid; "
+                         f"use method='rk4'")
     if dt is None:
         dt = choice.dt
     elif dt > choice.dt_stable:
@@ -169,7 +200,29 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     R = n_records(N, int(record_every))
     nx = x0_full.size
     T_out, X_out, U_out, S_out, TAU_out, QD_out = allocate_outputs(R, nx, n, len(SIGNALS))
-    if sampled is None:
+    if method == "dopri5":
+        from .adaptive import STATUS_STEP_TOO_SMALL, integrate, record_times
+        from .limits import max_steps
+        rtol_p, atol_p = check_tolerances(RTOL if rtol is None else rtol, ATOL if atol is None else atol, nx)
+        t_rec = record_times(bounds, steps, int(record_every))
+        status, idx, r, _, counts, step_ends = integrate(
+            PPs, lp, rp, bounds, levels, dp, x0_full, t_rec, rtol_p, atol_p, dt, T, blowup,
+            (T_out, X_out, U_out, S_out, TAU_out, QD_out), len(SIGNALS), law_dims(pp, lp),
+            int(min(max_steps(), 2 ** 62)), 4096 if keep_steps else 0)
+        if status == STATUS_STEP_TOO_SMALL:
+            raise RuntimeError(
+                f"simulation: the dopri5 step fell below 1e-14 s at t = {T_out[r]:.6g} s (a stiff loop); "
+                f"use method='rk4' or a looser rtol")
+        if status not in (STATUS_OK, STATUS_DIVERGED):
+            from .limits import SizeError
+            raise SizeError(f"simulation: dopri5 took more than FLEXJOINT_MAX_STEPS = {max_steps():.3g} steps; "
+                            f"raise it or loosen rtol/atol")
+        adaptive_info = {"method": "dopri5", "rtol": rtol_p,
+                         "atol": float(atol_p[0]) if np.all(atol_p == atol_p[0]) else atol_p.tolist(),
+                         "steps": int(counts[0]), "rejected": int(counts[1]), "rhs_evaluations": int(counts[2]), "row_evaluations": int(counts[3])}
+        if keep_steps:
+            adaptive_info["step_ends"] = step_ends.tolist()
+    elif sampled is None:
         # work arrays from Python: rk4_core runs without the NRT
         status, k, idx, r = call_with_dims(
             rk4_core, PPs, lp, rp, bounds, steps, levels, dp, x0_full.copy(), int(record_every), float(blowup),
@@ -194,6 +247,8 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     info.setdefault("simulation", {"T": float(T), "dt": float(dt), "steps": N, "record_every": int(record_every),
                                    "segments": bounds.tolist(), "dt_stable": choice.dt_stable,
                                    "dt_auto": choice.dt})
+    if method == "dopri5":
+        info["simulation"].update(adaptive_info)      # "dt": the record grid's step (the automatic RK4 one)
 
     def build(rows):
         sig = {name: S_out[:rows, i * n:(i + 1) * n] for i, name in enumerate(SIGNALS)}
