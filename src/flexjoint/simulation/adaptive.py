@@ -83,6 +83,34 @@ _ROW = 2                       # a recorded row inside an accepted step
 
 
 @njit(nrt=False, ir_inline=True)
+def _stage_state(s, x, xt, kk, h, nx):
+    """xt = x + h sum_j A[s, j] k_j, the state of stage s (1..6) of the pair, with the slopes k_j at kk[j nx:].
+    One branch per stage with its coefficients as constants: with a loop over a row of A (and stage 7's
+    reference evaluated again) a right-hand side of the paper loop took about 1.5x as long."""
+    if s == 1:
+        for i in range(nx):
+            xt[i] = x[i] + h * (A[1, 0] * kk[i])
+    elif s == 2:
+        for i in range(nx):
+            xt[i] = x[i] + h * (A[2, 0] * kk[i] + A[2, 1] * kk[nx + i])
+    elif s == 3:
+        for i in range(nx):
+            xt[i] = x[i] + h * (A[3, 0] * kk[i] + A[3, 1] * kk[nx + i] + A[3, 2] * kk[2 * nx + i])
+    elif s == 4:
+        for i in range(nx):
+            xt[i] = x[i] + h * (A[4, 0] * kk[i] + A[4, 1] * kk[nx + i] + A[4, 2] * kk[2 * nx + i]
+                                + A[4, 3] * kk[3 * nx + i])
+    elif s == 5:
+        for i in range(nx):
+            xt[i] = x[i] + h * (A[5, 0] * kk[i] + A[5, 1] * kk[nx + i] + A[5, 2] * kk[2 * nx + i]
+                                + A[5, 3] * kk[3 * nx + i] + A[5, 4] * kk[4 * nx + i])
+    else:                          # the fifth-order solution (A[6, 1] = 0)
+        for i in range(nx):
+            xt[i] = x[i] + h * (A[6, 0] * kk[i] + A[6, 2] * kk[2 * nx + i] + A[6, 3] * kk[3 * nx + i]
+                                + A[6, 4] * kk[4 * nx + i] + A[6, 5] * kk[5 * nx + i])
+
+
+@njit(nrt=False, ir_inline=True)
 def _next_step(t, h, hmax, tend):
     """(h, t + h, lands): the trial step from t, at most hmax, shortened to land on the segment's end tend when
     it would pass it or leave less than 1 % of a step (HNW's DOPRI5 rule)."""
@@ -135,7 +163,6 @@ def dopri5_core(PPs, lp, rp, bounds, levels, dp, x, t_rec, rtol, atol, h0, hmax,
     nrow = 0                       # of which for rows inside a step
     phase = _START
     s = 1                          # the stage computed in phase _STAGE (1..6: k2..k7)
-    inputs = True
     while True:
         # ---- the state and time of this evaluation, and where its slope goes
         if phase == _START:
@@ -145,11 +172,7 @@ def dopri5_core(PPs, lp, rp, bounds, levels, dp, x, t_rec, rtol, atol, h0, hmax,
             slot = 0
         elif phase == _STAGE:
             te = t_new if s >= 5 else t + C[s] * h
-            for i in range(nx):
-                acc = 0.0
-                for j in range(s):
-                    acc += A[s, j] * kk[j * nx + i]
-                xt[i] = x[i] + h * acc
+            _stage_state(s, x, xt, kk, h, nx)
             slot = s
         else:                       # a row at t_rec[ir] inside (t, t_new): the continuous extension
             te = t_rec[ir]
@@ -159,6 +182,7 @@ def dopri5_core(PPs, lp, rp, bounds, levels, dp, x, t_rec, rtol, atol, h0, hmax,
                 xt[i] = cont[i] + th * (cont[nx + i] + th1 * (cont[2 * nx + i] + th * (cont[3 * nx + i]
                                                                                       + th1 * cont[4 * nx + i])))
             slot = 7
+        inputs = not (phase == _STAGE and s == 6)    # stage 7 is at stage 6's time: its reference and disturbance
         closed_loop_kernel(te, xt, seg, pp, lp, rp, levels, dp, kk, slot * nx, sig, int(0), w, inputs,
                            int(0), 1, 0, law_, kind_, n_, n_par_, n_mc_)
         nfev += 1
