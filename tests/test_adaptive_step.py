@@ -130,9 +130,9 @@ def test_error_follows_the_tolerance(paper, dop853):
 
 
 def test_rows_interpolated_inside_steps_are_accurate(paper, dop853):
-    """The dense output: at the default tolerances most rows fall inside a step, and they err below 1e-6 rad,
+    """The dense output: at rtol = 1e-3, atol = 1e-6 most rows fall inside a step, and they err below 1e-6 rad,
     where interpolating linearly between the exact states at the steps' ends would err more."""
-    r = _run(paper, keep_steps=True)
+    r = _run(paper, rtol=1e-3, atol=1e-6, keep_steps=True)
     ends = np.array([0.0, *r.settings["simulation"]["step_ends"]])
     inside = ~np.isin(r.t, ends)
     assert inside.sum() > 0.5 * len(r.t)

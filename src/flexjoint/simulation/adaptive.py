@@ -17,7 +17,10 @@ theta, rad/s for their rates, the controller state's own units for its entries
 Step-size control: the PI ("stabilised") controller of HNW I, Sec. II.4 and
 the DOPRI5 code (Gustafsson 1991; Hairer's constants beta = 0.04,
 alpha = 1/5 - 0.75 beta, safety 0.9, ratio in [0.2, 10]); after a rejection
-the step does not grow.
+the step does not grow.  The first trial step is the automatic RK4 step
+(simulation/stepsize.py::choose_dt, from the closed loop's eigenvalues at t = 0)
+in place of HNW's starting-step algorithm: it is known already, and the
+controller corrects it within a step or two.
 
 Dense output: Hairer's fourth-order continuous extension of the pair
 (HNW I, Sec. II.6, and the CONTD5 routine of DOPRI5, coefficients d1..d7).
@@ -310,9 +313,11 @@ def dopri5_core(PPs, lp, rp, bounds, levels, dp, x, t_rec, rtol, atol, h0, hmax,
 # ---------------------------------------------------------------- Python side
 
 #: the pair's default tolerances: absolute, in each state entry's unit (rad, rad/s, the controller state's
-#: units), and relative; on the packaged scenarios they hold max |q - q_ref| below 1e-6 rad (docs/performance.md)
+#: units), and relative.  On the packaged two-link scenarios they hold max |q - q_ref| below 1e-6 rad
+#: (docs/performance.md, 'Adaptive stepping'); rtol = 1e-3 does not on soft-joints (2.2e-6 rad: RAC's Phi
+#: jumps at ||s|| = l1, which the pair steps across with its error control only, locating no event).
 ATOL = 1e-6
-RTOL = 1e-3
+RTOL = 1e-4
 METHODS = ("rk4", "dopri5")
 
 

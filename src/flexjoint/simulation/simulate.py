@@ -83,7 +83,7 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     with error control (simulation/adaptive.py), for a continuous run (no dt, no sampled); its local error
     per step is held below atol + rtol |x| in each state entry's own unit (atol in rad for q and theta, rad/s
     for their rates, the controller state's own units for its entries: a number for all or one per entry,
-    default 1e-6; rtol relative, default 1e-3), and it records on the grid the automatic RK4 step would have
+    default 1e-6; rtol relative, default 1e-4), and it records on the grid the automatic RK4 step would have
     (so rows keep their times), each row interpolated by the pair's dense output.  keep_steps (dopri5): the
     accepted steps' end times in ``settings["simulation"]["step_ends"]``.
     Raises :class:`DivergenceError` on blow-up; a wrong type raises an ArgumentTypeError (a TypeError and a
