@@ -247,6 +247,22 @@ def test_rk4_refuses_atol_and_keeps_its_meaning(paper):
     assert np.array_equal(a.x, b.x) and "method" not in a.settings["simulation"]
 
 
+def test_what_the_pair_does_not_run_is_refused_in_one_line(paper):
+    from flexjoint.controllers.open_loop import OpenLoop
+    from flexjoint.simulation.sampled import Sampled
+    base = (paper.plant, paper.controller, paper.reference, PULSE)
+    cases = [(dict(sampled=Sampled(rate=1e4)), "simulation.method: 'dopri5' runs the continuous loop only"),
+             (dict(physics="mujoco"), "simulation.method: 'dopri5' runs on our engine only"),
+             (dict(controller=OpenLoop(torque=lambda t: np.zeros(2))), "simulation.method: open-loop depends on")]
+    for kw, start in cases:
+        args = (base[0], kw.pop("controller", base[1]), *base[2:])
+        with pytest.raises(ValueError) as info:
+            simulate(*args, T=0.01, x0=paper.x0, method="dopri5", **kw)
+        assert str(info.value).startswith(start) and "\n" not in str(info.value), str(info.value)
+    with pytest.raises(ValueError, match=r"^simulation\.keep_steps: only method='dopri5'"):
+        simulate(*base, T=0.01, x0=paper.x0, keep_steps=True)
+
+
 def test_per_entry_atol(paper, dop853):
     """atol per state entry (plant then controller state): loose on the controller's fast filter state y2."""
     nx = len(state_names(2, 5, "ra-oftc"))
