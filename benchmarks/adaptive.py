@@ -16,7 +16,7 @@ through the norms ||e||, ||e'|| of RA-OFTC's (23) near rest and RAC's jump of Ph
 than ten minutes a run); the right-hand sides each run evaluates (RK4: 4 per step; the pair: 6 per accepted step, 6
 per rejected one, 1 per segment start and 1 per row that falls inside a step); the wall time of one run
 (median of --repeat, after a warm-up, in this process).  The cheapest setting of the pair that holds 1e-6 rad
-is marked.  The table goes to stdout, to --out, and with --write-docs into docs/performance.md's section
+is marked.  Then the cold start of each engine (--no-cold skips it).  The table goes to stdout, to --out, and with --write-docs into docs/performance.md's section
 "Adaptive stepping" (replaced in place).
 """
 from __future__ import annotations
@@ -207,8 +207,8 @@ def table(rows, refs, repeat) -> str:
     up = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     out = ["## Adaptive stepping", "",
            f"Measured {now} by `python benchmarks/adaptive.py` on {machine()}; load at the start: `{up}` "
-           f"(a shared machine: wall times are of one run, median of {repeat}, both engines in the same "
-           "process, under `nice`).", "",
+           f"(a shared machine: wall times are of one simulate() call, the automatic step's Jacobian at t = 0 "
+           f"included for both, median of {repeat}, both engines in the same process, under `nice`).", "",
            "max |q - q_ref| over the rows (rad) against the reference named below the table (scipy's DOP853 "
            "at rtol = atol = 1e-12 on the same compiled right-hand side, piecewise over the disturbance's "
            "edges, where it finishes in minutes). The paper scenario without its "
@@ -285,6 +285,33 @@ law's u and signals at the interpolated state): with record_every = 1 as many as
 """
 
 
+COLD = """
+import sys, time
+from flexjoint import simulate
+from flexjoint.scenarios.schema import build, packaged_data
+sc = build(packaged_data("paper"))
+t0 = time.perf_counter()
+kw = dict(method="dopri5") if sys.argv[1] == "dopri5" else {}
+simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, T=0.01, x0=sc.x0, **kw)
+print(time.perf_counter() - t0)
+"""
+
+
+def cold_starts() -> str:
+    """The first run of each engine on an empty compile cache, each in a process of its own."""
+    import tempfile
+    out = {}
+    for m in ("rk4", "dopri5"):
+        with tempfile.TemporaryDirectory() as d:
+            env = dict(os.environ, NUMBA_CACHE_DIR=d, FLEXJOINT_COMPILE_HELPER="0")
+            r = subprocess.run([sys.executable, "-c", COLD, m], env=env, capture_output=True, text=True, check=True)
+            out[m] = float(r.stdout.strip().splitlines()[-1])
+    return (f"\nCold start (the paper loop's first run, 0.01 s, on an empty compile cache, a process each): "
+            f"RK4 {out['rk4']:.1f} s, dopri5 {out['dopri5']:.1f} s.  The pair's run compiles the RK4 engine too: "
+            f"the automatic step's Jacobian (the pair's first step and its record grid) is evaluated through it "
+            f"(engine.rhs_evaluator).  Warm, both load from the cache.\n")
+
+
 def write_docs(text: str):
     p = ROOT / "docs" / "performance.md"
     doc = p.read_text()
@@ -303,6 +330,7 @@ def main(argv=None):
     ap.add_argument("--scenarios", nargs="*", default=None)
     ap.add_argument("--out", default=None)
     ap.add_argument("--write-docs", action="store_true")
+    ap.add_argument("--no-cold", action="store_true", help="skip the cold starts (a minute)")
     ap.add_argument("--rk4-reference", nargs="*", default=[], metavar="SCENARIO",
                     help="scenarios whose reference is RK4 at dt = 1e-5 instead of DOP853 at 1e-12 (DOP853 crawls "
                          "through a law's kinks)")
@@ -314,6 +342,8 @@ def main(argv=None):
         refs.append(ref)
         print(f"{name}: done", file=sys.stderr)
     text = table(rows, refs, a.repeat) + (why(rows) if "paper" in (a.scenarios or packaged()) else "")
+    if not a.no_cold:
+        text += cold_starts()
     print(text)
     if a.out:
         Path(a.out).write_text(text)
