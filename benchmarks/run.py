@@ -268,6 +268,18 @@ def reference_solution(T, quick=False):
     return t, x[:, :2], wall, "DOP853 at rtol = atol = 1e-12"
 
 
+def adaptive_section(out: Path) -> list[str]:
+    """benchmarks/adaptive.py's section of the page being rewritten (or of docs/performance.md), kept as it is:
+    this benchmark does not measure it."""
+    import adaptive
+    for p in (out, HERE.parent / "docs" / "performance.md"):
+        doc = p.read_text() if p.exists() else ""
+        start, end = doc.find(adaptive.BEGIN), doc.find(adaptive.END)
+        if 0 <= start < end:
+            return ["", doc[start:end + len(adaptive.END)]]
+    return []
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
@@ -448,6 +460,7 @@ def main(argv=None):
     lines.extend(mujoco_lines)
     lines.append((HERE / "performance_notes.md").read_text() if (HERE / "performance_notes.md").exists() else "")
     lines.append(f"\n(The whole benchmark took {time.perf_counter() - t_start:.0f} s.)")
+    lines.extend(adaptive_section(Path(args.out)))
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
