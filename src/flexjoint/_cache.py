@@ -408,7 +408,7 @@ class DepCache(_Cache):
                 pid = 0
             if pid == os.getpid():
                 return True                              # ours (a retry within this process)
-            if pid and _alive(pid):
+            if pid and pid_alive(pid):
                 return False
             try:                                         # its owner died (or has not written its pid yet)
                 if pid or time.time() - os.path.getmtime(lock) > 5.0:
@@ -494,7 +494,8 @@ def entry_valid(path: str, key=None) -> dict | None:
     return deps
 
 
-def _alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` runs on this machine (one we may not signal counts as running)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:

@@ -16,6 +16,7 @@ import tempfile
 from pathlib import Path
 
 from .._json import dumps, finite_json  # noqa: F401  (strict JSON lives in the core, for every floor)
+from .._cache import pid_alive
 
 PREFIX = ".flexjoint-"
 #: What a null in flexjoint's JSON means (strict JSON has no NaN or Infinity).
@@ -78,16 +79,6 @@ def _host() -> str:
     return hashlib.sha1(socket.gethostname().encode()).hexdigest()[:8]
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def clean_stale(folder: Path) -> list[Path]:
     """Remove staging folders in ``folder`` left by processes that no longer run; returns them."""
     removed = []
@@ -102,7 +93,7 @@ def clean_stale(folder: Path) -> list[Path]:
         if len(parts) < 3 or not parts[0].isdigit() or parts[1] != _host():
             continue                       # not ours to judge: another machine's, or not a staging folder
         pid = int(parts[0])
-        if pid != os.getpid() and not _alive(pid):
+        if pid != os.getpid() and not pid_alive(pid):
             shutil.rmtree(e, ignore_errors=True)
             removed.append(e)
     return removed
