@@ -663,7 +663,10 @@ def test_a_real_ctrl_c_in_a_sweep_is_one_line_and_exit_130(tmp_path):
     f.write_text(f'base = "paper"\n[set]\n"simulation.T" = 1.0\n[grid]\n"plant.stiffness" = [{vals}]\n')
     p = subprocess.Popen([sys.executable, "-m", "flexjoint", "sweep", str(f), "--out", str(tmp_path / "s.parquet"),
                           "--chunk", "4"], stderr=subprocess.PIPE, stdout=subprocess.PIPE,
-                         env=dict(os.environ, MPLBACKEND="Agg"))     # bytes: text mode would turn the bar's \r into \n
+                         env=dict(os.environ, MPLBACKEND="Agg"),     # bytes: text mode would turn the bar's \r into \n
+                         # SIGINT as a terminal's foreground job has it: a suite started in the background of a
+                         # shell without job control (`cmd &`) passes SIGINT on ignored, and Python keeps it so
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     parts = tmp_path / "s.parquet.parts"
     for _ in range(6000):                             # until the first part is written (no timing assertion)
         if p.poll() is not None or (parts.is_dir() and any(parts.glob("part-*.parquet"))):
@@ -672,13 +675,7 @@ def test_a_real_ctrl_c_in_a_sweep_is_one_line_and_exit_130(tmp_path):
     if p.poll() is not None:
         pytest.skip("the sweep finished before it could be interrupted")
     os.kill(p.pid, signal.SIGINT)
-    try:
-        out, err = p.communicate(timeout=15)           # it ends after the chunk it is running
-    except subprocess.TimeoutExpired:
-        # seen twice, only in cold-cache runs of the whole suite on 2 loaded cores: the first SIGINT was lost
-        # and the sweep ran on; a second Ctrl-C must then end it the same way (cause not found yet)
-        os.kill(p.pid, signal.SIGINT)
-        out, err = p.communicate(timeout=300)
+    out, err = p.communicate(timeout=300)
     err = err.decode()
     shown = [ln.split("\r")[-1] for ln in err.split("\n") if ln.split("\r")[-1].strip()]
     assert p.returncode == 130, err
