@@ -106,6 +106,17 @@ def _mj_call_compiled(fn, m, d):
 
 
 # ---- the compiled loop ------------------------------------------------------------------------------------
+@njit(nrt=False, ir_inline=True)
+def _tau_d(pulses, dp, n, i, t):
+    """tau_d,i(t), eq. (22)'s disturbance: the pulses of the table (t0, t1, levels) that hold t, plus the
+    sinusoid of ``dp`` (amplitude, omega, phase per joint)."""
+    v = 0.0
+    for p in range(pulses.shape[0]):
+        if pulses[p, 0] <= t and t < pulses[p, 1]:
+            v += pulses[p, 2 + i]
+    return v + dp[i] * math.sin(dp[n + i] * t + dp[2 * n + i])
+
+
 @njit(nrt=False)
 def mujoco_loop(fn, m_ptr, d_ptr, qpos, qvel, ctrl, qfrc, qpos_idx, dof_idx, act_idx, k0, k1, N, sub, dt, Ts,
                 record_every, r0, blowup, method, lp, rp, ref_given, refs, qd_rec, xc, dxc, sig, w, scratch, rates,
@@ -148,11 +159,7 @@ def mujoco_loop(fn, m_ptr, d_ptr, qpos, qvel, ctrl, qfrc, qpos_idx, dof_idx, act
         if final:
             T_out[r] = tk
             for i in range(n):
-                v = 0.0
-                for p in range(pulses.shape[0]):
-                    if pulses[p, 0] <= tk and tk < pulses[p, 1]:
-                        v += pulses[p, 2 + i]
-                TAU_out[r, i] = v + dp[i] * math.sin(dp[n + i] * tk + dp[2 * n + i])
+                TAU_out[r, i] = _tau_d(pulses, dp, n, i, tk)
             for i in range(4 * n):
                 X_out[r, i] = x[i]
             for i in range(nc):
@@ -176,12 +183,7 @@ def mujoco_loop(fn, m_ptr, d_ptr, qpos, qvel, ctrl, qfrc, qpos_idx, dof_idx, act
             j = k * sub + s
             tm = (j + 0.5) * dt                      # tau_d held over the step at its mid-step value
             for i in range(n):
-                v = 0.0
-                for p in range(pulses.shape[0]):
-                    if pulses[p, 0] <= tm and tm < pulses[p, 1]:
-                        v += pulses[p, 2 + i]
-                v += dp[i] * math.sin(dp[n + i] * tm + dp[2 * n + i])
-                rbuf[3 * n + i] = v
+                rbuf[3 * n + i] = _tau_d(pulses, dp, n, i, tm)
             if j % record_every == 0:                # the state at t_j and what acts over [t_j, t_j + dt)
                 T_out[r] = j * dt
                 for i in range(4 * n):
