@@ -302,3 +302,64 @@ def test_numba_disable_jit_gives_the_same_run(paper):
     assert np.array_equal(np.array(py_run["t"]), r.t)
     np.testing.assert_allclose(np.array(py_run["x"]), r.x, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(np.array(py_run["u"]), r.u, rtol=1e-10, atol=1e-10)
+
+
+# ---- the method key of scenarios and the CLI --------------------------------------------------------------
+def test_a_scenario_can_choose_the_pair(paper):
+    """simulation.method = "dopri5" (with its rtol and atol) runs exactly simulate(method="dopri5"); the row
+    grid and the settings say which integrator made the run."""
+    from flexjoint.scenarios import run_scenario
+    from flexjoint.scenarios.schema import set_path
+    d = packaged_data("paper")
+    d = set_path(d, "simulation", {"T": 0.05, "method": "dopri5", "rtol": 1e-5, "atol": 2e-7})
+    sc = build(d)
+    assert sc.simulate_kwargs()["method"] == "dopri5" and sc.simulate_kwargs()["atol"] == 2e-7
+    r = run_scenario("paper", {"simulation": {"T": 0.05, "method": "dopri5", "rtol": 1e-5, "atol": 2e-7}})
+    ref = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, T=0.05, x0=sc.x0, method="dopri5",
+                   rtol=1e-5, atol=2e-7)
+    np.testing.assert_array_equal(r.x, ref.x)
+    s = r.settings["simulation"]
+    assert s["method"] == "dopri5" and s["rtol"] == 1e-5 and s["atol"] == 2e-7
+    loose = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, T=0.05, x0=sc.x0, method="dopri5")
+    assert loose.settings["simulation"]["steps"] < s["steps"]       # the scenario's tolerances were used
+    rk = run_scenario("paper", {"simulation.T": 0.05})
+    assert "method" not in rk.settings["simulation"] and rk.u_applied is not None   # RK4, as before
+
+
+def test_the_scenario_refuses_what_the_pair_cannot_run_all_at_once():
+    from flexjoint.scenarios.schema import ScenarioError, set_path
+    d = set_path(packaged_data("paper"), "simulation", {"T": 0.05, "dt": 1e-4, "atol": -1.0, "rtol": -2.0,
+                                                        "control_rate": 1e3, "method": "dopri5"})
+    with pytest.raises(ScenarioError) as exc:
+        build(d)
+    msg = str(exc.value)
+    for needle in ("simulation.rtol: must be positive", "simulation.atol: must be positive",
+                   'simulation.dt: method = "dopri5" chooses its own steps',
+                   'simulation.method: "dopri5" runs the continuous loop only'):
+        assert needle in msg, (needle, msg)
+    with pytest.raises(ScenarioError, match='simulation.atol: only method = "dopri5" takes atol'):
+        build(set_path(packaged_data("paper"), "simulation.atol", 1e-6))
+    with pytest.raises(ScenarioError, match="simulation.method"):
+        build(set_path(packaged_data("paper"), "simulation.method", "euler"))
+
+
+def test_flexjoint_run_takes_the_method(tmp_path, capsys):
+    from flexjoint.cli.main import main
+    out = tmp_path / "d"
+    assert main(["run", "paper", "--method", "dopri5", "--set", "simulation.T=0.05", "--out", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "--method dopri5 chooses its own steps: the scenario's simulation.dt = 0.0001 s is not used" in err
+    assert json.loads((out / "metrics.json").read_text())
+    settings = json.loads(str(np.load(out / "signals.npz")["settings"]))
+    assert settings["simulation"]["method"] == "dopri5"
+    with pytest.raises(SystemExit) as e:
+        main(["run", "paper", "--method", "euler", "--out", str(tmp_path / "e")])
+    assert e.value.code == 2 and not (tmp_path / "e").exists()
+
+
+def test_sweeps_run_the_pair_one_by_one():
+    from flexjoint.scenarios.schema import set_path
+    from flexjoint.studies.sweep import batchable
+    assert batchable(build(packaged_data("paper")))
+    assert not batchable(build(set_path(set_path(packaged_data("paper"), "simulation.dt", None),
+                                        "simulation.method", "dopri5")))

@@ -314,7 +314,7 @@ def small_result(plant, ref):
 def _expected_columns(n=2, n_par=5):
     cols = ["t"] + state_names(n, n_par)
     for i in range(1, n + 1):                      # joints count from 1, as in the metrics (rms[1])
-        cols += [f"q_d[{i}]", f"u[{i}]", f"tau_d[{i}]"]
+        cols += [f"q_d[{i}]", f"u[{i}]", f"u_applied[{i}]", f"tau_d[{i}]"]
     for name in SIGNALS:
         cols += [f"{name}[{i}]" for i in range(1, n + 1)]
     return cols
@@ -341,6 +341,8 @@ def test_to_csv(tmp_path, small_result):
     np.testing.assert_allclose(data[:, 1:1 + r.x.shape[1]], r.x, rtol=1e-15)
     col = header.index("tau_d[2]")
     np.testing.assert_array_equal(data[:, col], r.tau_d[:, 1])
+    col = header.index("u_applied[1]")
+    np.testing.assert_allclose(data[:, col], r.u_applied[:, 0], rtol=1e-15)
     col = header.index("Phi[1]")
     np.testing.assert_allclose(data[:, col], r.signals["Phi"][:, 0], rtol=1e-15)
 

@@ -603,6 +603,68 @@ def test_replaying_the_applied_torque_reproduces_q():
     assert np.abs(np.array(q) - r1.q).max() < 1e-9
 
 
+def test_a_continuous_run_records_the_mean_torque_each_step_applied():
+    """u_applied[k] is RK4's quadrature of u over [t_k, t_k+1): (u1 + 2 u2 + 2 u3 + u4) / 6 of its stages, which
+    is Simpson's rule, exact for a cubic u(t); with record_every = m it is the mean over the m steps."""
+    from flexjoint import OpenLoop
+
+    def f(t):                                                   # cubics, different per joint
+        return [3.0 - 40.0 * t + 900.0 * t ** 2 - 2.0e4 * t ** 3, -1.0 + 7.0 * t + 5.0e3 * t ** 3]
+
+    def F(t):                                                   # their integrals
+        return np.array([3.0 * t - 20.0 * t ** 2 + 300.0 * t ** 3 - 5.0e3 * t ** 4, -t + 3.5 * t ** 2 + 1250.0 * t ** 4])
+    T, dt = 0.05, 1e-3
+    r = simulate(PLANT, OpenLoop(f), REF, None, T=T, dt=dt)
+    exact = np.array([(F(b) - F(a)) / (b - a) for a, b in zip(r.t[:-1], r.t[1:])])
+    np.testing.assert_allclose(r.u_applied[:-1], exact, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(r.u_applied[-1], r.u[-1])    # no interval after the last row: u there
+    assert np.abs(r.u_applied[:-1] - r.u[:-1]).max() > 1e-2     # not the start-of-step torque
+    r3 = simulate(PLANT, OpenLoop(f), REF, None, T=T, dt=dt, record_every=5)
+    exact3 = np.array([(F(b) - F(a)) / (b - a) for a, b in zip(r3.t[:-1], r3.t[1:])])
+    np.testing.assert_allclose(r3.u_applied[:-1], exact3, rtol=1e-12, atol=1e-12)
+    cols = r3.columns()
+    np.testing.assert_array_equal(cols["u_applied[2]"], r3.u_applied[:, 1])
+
+
+def test_a_continuous_run_replays_from_its_applied_torque():
+    """The mean torques of a continuous run, fed back open loop (hold='mean': the smooth torque with those means),
+    reproduce its q to 1e-9 rad; the gap is RK4's own, fourth order in dt (measured: RAC 5.1e-10 rad at 1e-4 s,
+    RA-OFTC 3.5e-10 at 5e-5 s and 5.6e-9 at 1e-4 s, its filters' start-up spike).  The start-of-step torque
+    replayed instead (hold='linear') misses by 1e-4 rad; a held mean, by 1e-7 (second order)."""
+    from flexjoint import OpenLoop
+    from flexjoint.simulation import section6_disturbance
+    dist = section6_disturbance()
+
+    def gap(spec, dt, T=0.12, hold="mean", field="u_applied"):
+        r1 = simulate(PLANT, spec, REF, dist, T=T, dt=dt)
+        r2 = simulate(PLANT, OpenLoop((r1.t, getattr(r1, field)), hold=hold), REF, dist, T=T, dt=dt)
+        assert np.abs(r1.q - r1.q[0]).max() > 1e-3               # it moved
+        return max(np.abs(r2.q - r1.q).max(), np.abs(r2.theta - r1.theta).max() / 100)
+    assert gap(RAC.section6(), 1e-4) < 1e-9
+    fine, coarse = gap(RAOFTC.section6(), 5e-5), gap(RAOFTC.section6(), 1e-4)
+    assert fine < 1e-9 and coarse / fine > 10                  # fourth order (16x per halving), not second (4x)
+    assert gap(RAC.section6(), 1e-4, hold="linear", field="u") > 1e-6
+
+
+def test_a_sampled_run_records_the_held_torque_as_applied():
+    from flexjoint import Sampled
+    T, dt = 0.02, 1e-4
+    r1 = simulate(PLANT, RAC.section6(), REF, None, T=T, dt=dt, sampled=Sampled(rate=2e3))
+    np.testing.assert_allclose(r1.u_applied, r1.u, rtol=1e-14, atol=1e-12)   # held: the same torque, to rounding
+    r4 = simulate(PLANT, RAC.section6(), REF, None, T=T, dt=dt, sampled=Sampled(rate=2e3), record_every=4)
+    means = np.array([r1.u[k:k + 4].mean(axis=0) for k in range(0, len(r1.t) - 1, 4)])
+    np.testing.assert_allclose(r4.u_applied[:-1], means, rtol=1e-12, atol=1e-9)
+    assert np.abs(r4.u_applied[:-1] - r4.u[:-1]).max() > 1e-6   # two samples per interval: a mean, not u
+
+
+def test_an_adaptive_run_has_no_applied_torque_and_the_npz_keeps_it(tmp_path):
+    r = simulate(PLANT, RAC.section6(), REF, None, T=0.01, method="dopri5")
+    assert r.u_applied is None and "u_applied[1]" not in r.columns()
+    c = simulate(PLANT, RAC.section6(), REF, None, T=0.01, dt=1e-4)
+    c.to_npz(tmp_path / "c.npz")
+    np.testing.assert_array_equal(SimResult.from_npz(tmp_path / "c.npz").u_applied, c.u_applied)
+
+
 def test_an_open_loop_callable_is_applied_at_every_rk4_stage():
     from flexjoint import OpenLoop
     from flexjoint.simulation.engine import time_grid

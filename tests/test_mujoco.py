@@ -114,8 +114,14 @@ def test_simulate_dispatches_to_mujoco_and_keeps_the_result_type(plant, ref, dis
     assert r.settings["simulation"]["physics"] == "mujoco" and r.settings["simulation"]["dt"] == 1e-4
     assert r.t.size == 41 and r.x.shape[1] == simulate(plant, RAC.section6(), ref, dist, T=0.02, dt=1e-4).x.shape[1]
     # the torque is held over each 1 ms sample: ten MuJoCo steps of 0.1 ms share one u
-    held = simulate_mujoco(plant, RAC.section6(), ref, dist, T=0.003, control_rate=1e3)
+    held = simulate_mujoco(plant, RAC.section6(), ref, dist, T=0.005, control_rate=1e3)
     assert np.array_equal(held.u[0], held.u[9]) and not np.array_equal(held.u[9], held.u[10])
+    # u_applied: the mean of what was held over each recorded interval; within one sample, u itself
+    np.testing.assert_allclose(held.u_applied[:-1], held.u[:-1], rtol=1e-14, atol=1e-12)
+    two = simulate_mujoco(plant, RAC.section6(), ref, dist, T=0.004, control_rate=1e3, record_every=20)
+    np.testing.assert_allclose(two.u_applied[:-1], 0.5 * (held.u[0:40:20] + held.u[10:40:20]), rtol=1e-12,
+                               atol=1e-9)
+    np.testing.assert_array_equal(two.u_applied[-1], two.u[-1])
     assert set(r.signals) == set(r1.signals) and r.signals["eta"].shape == (41, 2)
 
 
@@ -205,7 +211,7 @@ def test_the_size_guard_counts_the_run_before_anything_is_built(plant, ref, monk
     with pytest.raises(SizeError) as exc:
         simulate(plant, RAC.section6(), ref, None, T=3000.0, physics="mujoco", control_rate=1e4)
     assert str(exc.value).startswith("simulation.T: T = 3000 s at dt = 0.0001 s") and "\n" not in str(exc.value)
-    assert mujoco_record_floats(2, 2 * 2 + 5 + 3, 10) == 1 + 8 + 12 + 6 + 20
+    assert mujoco_record_floats(2, 2 * 2 + 5 + 3, 10) == 1 + 8 + 12 + 8 + 20
     check_run(3000.0, 1e-4, floats_per_record=mujoco_record_floats(2, 12, 10), record_every=1000)
 
 

@@ -154,6 +154,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="physics: our engine (default) or MuJoCo's model of the same robot")
     pr.add_argument("--control-rate", type=_positive(), default=None, metavar="HZ",
                     help="with --plant mujoco: controller sample rate, torque held (default 10000)")
+    pr.add_argument("--method", choices=["rk4", "dopri5"], default=None,
+                    help="integrator: rk4 (fixed steps, bit-reproducible) or dopri5 (error-controlled, continuous "
+                         "runs, no dt); default the scenario's simulation.method (rk4)")
 
     pw = sub.add_parser("sweep", help="run a sweep file (grid / random over key paths); one Parquet row per run")
     pw.add_argument("sweep", help="a sweep TOML file (or a scenario file / packaged name, with --grid)")
@@ -464,7 +467,7 @@ def _cmd_run(args) -> int:
                          f"the scenario key simulation.control_rate (--set simulation.control_rate="
                          f"{args.control_rate:g})")
     check_out_dir(args.out)
-    sc = _load_with_overrides(args.scenario, args.set)
+    sc = _load_for_run(args.scenario, args.set, args.method)
     s = sc.model.simulation
     if args.plant == "mujoco":                  # the guard counts the MuJoCo loop's real cost, before the banner
         from ..simulation.mujoco_plant import CONTROL_RATE_DEFAULT, _sample_grid, check_mujoco_run
@@ -544,6 +547,22 @@ def _scenario_data(name):
     if name in all_packaged():
         return packaged_data(name), f"packaged:{name}", None
     raise ScenarioError(f"scenario: no such file {name!r} (packaged: {', '.join(all_packaged())})")
+
+
+def _load_for_run(name, sets, method=None):
+    """The scenario of ``flexjoint run``: --set applied, then --method; --method dopri5 drops the scenario's
+    fixed simulation.dt (the pair chooses its own steps) and says so in one line on stderr."""
+    from ..scenarios.schema import build, set_path
+    data, source, base = _scenario_data(name)
+    data = _overrides(data, sets)
+    if method:
+        data = set_path(data, "simulation.method", method)
+        sim = data.get("simulation") or {}
+        if method == "dopri5" and sim.get("dt") is not None and sim.get("control_rate") is None:
+            print(f"flexjoint run: --method dopri5 chooses its own steps: the scenario's simulation.dt = "
+                  f"{sim['dt']:g} s is not used", file=sys.stderr)
+            data = dict(data, simulation={k: v for k, v in sim.items() if k != "dt"})
+    return build(data, source, base)
 
 
 def _load_with_overrides(name, sets, controller=None):

@@ -14,13 +14,22 @@ looks the torque up in the table packed into its parameters:
 - ``hold="zoh"``: u_j held over [t_j, t_j+1), as a sampled-data controller holds it.
   Only the sampled engine holds a torque over a whole step, so the continuous
   engine refuses it: run it with ``sampled=Sampled(rate)``;
+- ``hold="mean"``: row j is the mean torque over [t_j, t_j+1), as ``SimResult.u_applied``
+  records it.  Where a torque is held (the sampled engine, the Controller, the
+  MuJoCo plant) it is held as with "zoh".  The continuous engine applies the
+  smooth torque whose mean over every interval is the table's: u(t) = Z'(t), Z
+  the cubic spline (not-a-knot) through the cumulative integral Z(t_j) =
+  sum_(i<j) (t_(i+1) - t_i) u_i, read at the stages' times (the last row, with no
+  interval after it, is not read).  It replays a continuous run to the order of
+  its RK4 steps (tests/test_hostile_inputs.py);
 - a callable t -> u (n torques, Nm): simulate() tabulates it at every time an
   RK4 stage reads it (each step's start and middle, and the run's end), so each
   stage applies u(t) of its own time (linear between those nodes, exact at them).
 
 What is recorded: ``SimResult.u`` holds the torque of each recorded step's start,
 u(t_k); with ``hold="zoh"`` in the sampled engine that is the torque held over
-the step, i.e. exactly what was applied.  Replaying the torque recorded by a
+the step, i.e. exactly what was applied; ``SimResult.u_applied`` the mean torque
+applied over each recorded interval (for ``hold="mean"``).  Replaying the torque recorded by a
 sampled-data run (``sampled=Sampled(rate=1/dt)``) through this law and the same
 sampled engine reproduces the run's q to rounding (tests/test_hostile_inputs.py:
 < 1e-9 rad).  It is not listed among the controllers (``registry.names()``):
@@ -38,14 +47,14 @@ from .._jit import njit
 from .._layout import work_layout
 from .registry import Law, get, register
 
-HOLDS = {"linear": 0, "zoh": 1}
+HOLDS = {"linear": 0, "zoh": 1, "mean": 1}     # "mean" is held as "zoh" wherever a torque is held
 _HEAD = 8                          # (law id, full_state, kind, n, n_par, n_mc, hold, rows), then t, then u
 
 
 @dataclass(frozen=True, eq=False)
 class OpenLoop:
     """An open-loop torque: ``torque`` is a table (t, u) (times in s, increasing; u in Nm, one row per time,
-    n columns) or a callable t -> n torques; ``hold`` 'linear' or 'zoh' (the module docstring)."""
+    n columns) or a callable t -> n torques; ``hold`` 'linear', 'zoh' or 'mean' (the module docstring)."""
 
     torque: object = None
     hold: str = "linear"
@@ -124,8 +133,25 @@ def bind_to_run(spec: OpenLoop, times, sampled: bool) -> OpenLoop:
     """Registry hook (Law.on_grid): the spec for one run of simulate(), whose RK4 stages read u at ``times``."""
     if spec.hold == "zoh" and not sampled:
         raise ValueError("controller.hold: 'zoh' holds each torque over its sample, which only the sampled "
-                         "engine does: pass sampled=Sampled(rate=1 / the sample period), or hold='linear'")
+                         "engine does: pass sampled=Sampled(rate=1 / the sample period), or hold='linear' "
+                         "(or 'mean' for a table of means, as SimResult.u_applied)")
+    if spec.hold == "mean" and not sampled:
+        if spec._table is None:
+            raise ValueError("controller.hold: 'mean' needs a table (t, u) of means over its intervals")
+        return OpenLoop((np.asarray(times, float), mean_torque(*spec._table, times)), "linear")
     return spec.at_times(times)
+
+
+def mean_torque(t, u, times) -> np.ndarray:
+    """The smooth torque at ``times`` whose mean over [t_j, t_j+1) is u_j (the module docstring, "mean"):
+    the derivative of the not-a-knot cubic spline through Z(t_j) = sum_(i<j) (t_(i+1) - t_i) u_i."""
+    from scipy.interpolate import CubicSpline
+    t = np.asarray(t, float)
+    u = np.asarray(u, float)
+    if t.size == 1:
+        return np.repeat(u[:1], np.size(times), axis=0)
+    Z = np.concatenate([np.zeros((1, u.shape[1])), np.cumsum(np.diff(t)[:, None] * u[:-1], axis=0)])
+    return CubicSpline(t, Z, axis=0).derivative()(np.clip(np.asarray(times, float), t[0], t[-1]))
 
 
 @register_jitable

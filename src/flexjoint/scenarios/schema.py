@@ -344,7 +344,9 @@ class SimulationModel(_Strict):
     T: float = 3.0
     dt: float | None = None
     record_every: int = 1
-    rtol: float = 1e-6
+    method: Literal["rk4", "dopri5"] = "rk4"   # fixed-step RK4, or the error-controlled pair (continuous runs)
+    rtol: float | None = None           # rk4: the automatic step's accuracy (1e-6); dopri5: relative (1e-4)
+    atol: float | list[float] | None = None   # dopri5 only: absolute, each state entry's unit (1e-6)
     control_rate: float | None = None   # Hz: sampled-data control with ZOH (default: continuous)
     delay: bool = False                 # one-sample computation delay (sampled mode)
     discretisation: Literal["euler", "zoh", "tustin", "rk4-held"] = "euler"   # the law's sampled-data rule
@@ -485,8 +487,11 @@ class Scenario:
     def simulate_kwargs(self) -> dict:
         """Keyword arguments for flexjoint.simulate that this scenario implies."""
         s = self.model.simulation
-        return dict(T=s.T, dt=s.dt, x0=self.x0, record_every=s.record_every, rtol=s.rtol,
-                    plant_changes=self.plant_changes, sampled=self.sampled, nominal=self.nominal)
+        kw = dict(T=s.T, dt=s.dt, x0=self.x0, record_every=s.record_every, rtol=s.rtol,
+                  plant_changes=self.plant_changes, sampled=self.sampled, nominal=self.nominal)
+        if s.method != "rk4":
+            kw.update(method=s.method, atol=s.atol)
+        return kw
 
     @property
     def name(self) -> str:
@@ -963,8 +968,24 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
         if s.record_every < 1:
             raise ScenarioError(f"simulation.record_every: must be >= 1, got {s.record_every}")
     with bad.section():
-        if s.rtol <= 0:
+        if s.rtol is not None and not (np.isfinite(s.rtol) and s.rtol > 0):
             raise ScenarioError(f"simulation.rtol: must be positive, got {s.rtol:g}")
+    with bad.section():
+        if s.atol is not None:
+            if s.method != "dopri5":
+                raise ScenarioError('simulation.atol: only method = "dopri5" takes atol (RK4\'s automatic step '
+                                    'follows rtol); set simulation.method = "dopri5" or drop atol')
+            a = np.atleast_1d(np.asarray(s.atol, float))
+            if not np.all(np.isfinite(a) & (a > 0)):
+                raise ScenarioError(f"simulation.atol: must be positive, got {_fmt_input(s.atol)}")
+    with bad.section():
+        if s.method == "dopri5" and s.dt is not None:
+            raise ScenarioError(f'simulation.dt: method = "dopri5" chooses its own steps; drop dt, or use '
+                                f'method = "rk4" for dt = {s.dt:g} s')
+    with bad.section():
+        if s.method == "dopri5" and s.control_rate is not None:
+            raise ScenarioError('simulation.method: "dopri5" runs the continuous loop only; use method = "rk4" '
+                                'with control_rate (sampled-data control)')
     with bad.section():
         if (s.control_rate is not None or m.sensors is not None or m.actuators is not None or s.delay
                 or s.discretisation != "euler"):

@@ -109,11 +109,13 @@ def closed_loop_kernel(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, in
 @njit(nrt=False, ir_inline=True)
 def _record(r, t, x, sig, w, wl, T_out, X_out, U_out, S_out, TAU_out, QD_out):
     """Row r of the outputs.  Each output records as many leading entries as it has columns: the batch
-    engine keeps only q, u and q_d (X_out with n columns, S_out and TAU_out with none)."""
+    engine keeps only q, u and q_d (X_out with n columns, S_out and TAU_out with none).  U_out's first n
+    columns get u; its columns n .. 2n - 1, where it has them, are the applied-torque integrals of
+    :func:`accumulate_applied`, which the engines add to row by row."""
     T_out[r] = t
     for i in range(X_out.shape[1]):
         X_out[r, i] = x[i]
-    for i in range(U_out.shape[1]):
+    for i in range(min(U_out.shape[1], wl.n)):
         U_out[r, i] = w[wl.u + i]
     for i in range(TAU_out.shape[1]):
         TAU_out[r, i] = w[wl.tau_d + i]
@@ -121,6 +123,28 @@ def _record(r, t, x, sig, w, wl, T_out, X_out, U_out, S_out, TAU_out, QD_out):
         QD_out[r, i] = w[wl.ref + i]
     for i in range(S_out.shape[1]):
         S_out[r, i] = sig[i]
+
+
+@njit(nrt=False, ir_inline=True)
+def accumulate_applied(U_out, r, a, w, wl):
+    """U_out[r, n + i] += a u_i for i < n: the integral of the applied torque over row r's interval
+    [t_r, t_r+1), a = the quadrature weight times the step (RK4: h/6, h/3, h/3, h/6 for its four stages;
+    a held torque: h).  Nothing where U_out has only n columns (the batch, the right-hand side alone)."""
+    n = wl.n
+    if U_out.shape[1] >= 2 * n and r >= 0:
+        for i in range(n):
+            U_out[r, n + i] += a * w[wl.u + i]
+
+
+def applied_torque(T, U, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(u, u_applied) from the engines' U (rows, 2n): u = its first n columns; u_applied[r] = the mean of the
+    applied torque over [t_r, t_r+1) (the integral of columns n.. over the interval's length); the last row,
+    with no interval after it, repeats u there."""
+    u = np.ascontiguousarray(U[:, :n])
+    ua = u.copy()
+    if len(T) > 1:
+        ua[:-1] = U[:-1, n:2 * n] / np.diff(T)[:, None]
+    return u, ua
 
 
 def dims(pp) -> tuple[int, int, int, int]:
@@ -186,6 +210,8 @@ def rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
                     until_record -= 1
                     if final:
                         break
+                # the torque this stage applies, in RK4's quadrature of its integral over the step
+                accumulate_applied(U_out, r - 1, (h / 3.0 if st == 1 or st == 2 else h / 6.0), w, wl)
             if final:
                 break
             k += 1
@@ -223,10 +249,11 @@ def initial_controller_state(pp, lp, rp, x_plant0, t0: float = 0.0) -> np.ndarra
     return xc
 
 
-def allocate_outputs(R: int, nx: int, n: int, n_signals: int):
-    """The arrays rk4_core records into: T, X (plant + controller state), U, signals, tau_d, q_d."""
-    return (np.zeros(R), np.zeros((R, nx)), np.zeros((R, n)), np.zeros((R, n_signals * n)), np.zeros((R, n)),
-            np.zeros((R, n)))
+def allocate_outputs(R: int, nx: int, n: int, n_signals: int, applied: bool = False):
+    """The arrays rk4_core records into: T, X (plant + controller state), U, signals, tau_d, q_d; U with 2n
+    columns when ``applied`` (u, then the applied torque's integrals: :func:`applied_torque`)."""
+    return (np.zeros(R), np.zeros((R, nx)), np.zeros((R, 2 * n if applied else n)), np.zeros((R, n_signals * n)),
+            np.zeros((R, n)), np.zeros((R, n)))
 
 
 def n_records(total_steps: int, every: int) -> int:

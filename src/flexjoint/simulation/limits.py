@@ -59,9 +59,9 @@ def human_bytes(b: float) -> str:
 
 def record_floats(n: int, n_par: int | None = None) -> int:
     """About the floats one recorded sample of simulate() holds: t, the plant state (4n), the controller state
-    (filters 2n, P_hat n_par, d_hat 3), u, tau_d, q_d and the ten recorded law signals (n each)."""
+    (filters 2n, P_hat n_par, d_hat 3), u and u_applied, tau_d, q_d and the ten recorded law signals (n each)."""
     n_par = 5 * n if n_par is None else int(n_par)
-    return 1 + 4 * n + (2 * n + n_par + 3) + n * (10 + 3)
+    return 1 + 4 * n + (2 * n + n_par + 3) + n * (10 + 4)
 
 
 def run_steps(T: float, dt: float) -> float:

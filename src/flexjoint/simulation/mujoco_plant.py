@@ -41,6 +41,7 @@ from .._jit import call_with_dims, njit
 from .._layout import work_layout  # noqa: F401  (the law's work layout: controller_step reads it)
 from ..controllers.discrete import ST_INPUT, controller_step
 from .disturbance import Disturbance
+from .engine import applied_torque
 from .limits import check_run
 from .reference import reference_eval
 from .result import DivergenceError, SimResult, state_names
@@ -207,6 +208,9 @@ def mujoco_loop(fn, m_ptr, d_ptr, qpos, qvel, ctrl, qfrc, qpos_idx, dof_idx, act
             for i in range(n):
                 qfrc[dof_idx[i]] = rbuf[3 * n + i]   # eq. (22): tau_d on the links
             mj_call(fn, m_ptr, d_ptr)                # MuJoCo's own RK4 step (mj_step)
+            if U_out.shape[1] >= 2 * n and r > 0:   # the held torque's integral over the record interval
+                for i in range(n):
+                    U_out[r - 1, n + i] += dt * w[u_at + i]
             if s == sub - 1 or (j + 1) % record_every == 0:
                 for i in range(2 * n):
                     x[i] = qpos[qpos_idx[i]]
@@ -274,9 +278,10 @@ def _sample_grid(T, dt, control_rate):
 
 
 def mujoco_record_floats(n: int, n_controller_state: int, n_signals: int) -> int:
-    """Floats of one record of simulate_mujoco: t, the plant state (4n), the controller state, u, tau_d, q_d and
-    the law's signals (n each): what the size guard counts (the loop allocates nothing else that grows with T)."""
-    return 1 + 4 * n + int(n_controller_state) + 3 * n + int(n_signals) * n
+    """Floats of one record of simulate_mujoco: t, the plant state (4n), the controller state, u and its
+    integral (u_applied), tau_d, q_d and the law's signals (n each): what the size guard counts (the loop
+    allocates nothing else that grows with T)."""
+    return 1 + 4 * n + int(n_controller_state) + 4 * n + int(n_signals) * n
 
 
 #: the cost of the compiled MuJoCo loop (measured, docs/performance.md's MuJoCo section, on the Panda, the dearest
@@ -354,7 +359,7 @@ def simulate_mujoco(plant, controller, reference, disturbance: Disturbance | Non
     R = N // record_every + 1
     T_out = np.zeros(R)
     X_out = np.zeros((R, 4 * n + nxc))
-    U_out = np.zeros((R, n))
+    U_out = np.zeros((R, 2 * n))                        # u, then its integral per record interval (u_applied)
     TAU_out = np.zeros((R, n))
     QD_out = np.zeros((R, n))
     S_out = np.zeros((R, len(SIGNALS) * n))
@@ -366,8 +371,9 @@ def simulate_mujoco(plant, controller, reference, disturbance: Disturbance | Non
         info.setdefault("simulation", {"T": float(T), "dt": float(dt), "steps": N, "record_every": record_every,
                                        "physics": "mujoco", "mujoco": mujoco.__version__,
                                        "control_rate": float(control_rate), "integrator": "RK4"})
-        return SimResult(T_out[:rows], X_out[:rows], U_out[:rows], TAU_out[:rows], QD_out[:rows], sig,
-                         n, n_par, controller.name, info, law.name)
+        u, ua = applied_torque(T_out[:rows], U_out[:rows], n)
+        return SimResult(T_out[:rows], X_out[:rows], u, TAU_out[:rows], QD_out[:rows], sig,
+                         n, n_par, controller.name, info, law.name, u_applied=ua)
 
     x = arm.state()
     full = ctrl.full_state

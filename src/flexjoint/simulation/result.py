@@ -42,6 +42,12 @@ class SimResult:
     state (RA-OFTC and RAC: y1, y2, P_hat, d_hat); ``signals`` the law's signals
     (RA-OFTC and RAC: s, eta, h0, u_s, u_f, v1, v2, e, Z, Phi), each (len(t), n).
     The law's state blocks are attributes too (r.P_hat), by the names it registers.
+
+    Two torques: ``u`` is the law's torque at each recorded time (at the start of the RK4 step in a
+    continuous run, what Table I's max |u| reads; the held torque in a sampled one); ``u_applied`` is the
+    mean torque the plant received over [t_k, t_k+1), the integral the step applied (RK4's fourth-order
+    quadrature of u over its four stages in a continuous run, the held values in a sampled one), the one
+    to replay: ``OpenLoop((r.t, r.u_applied), hold="mean")`` (docs/realism.md, "Which torque is recorded").
     """
 
     t: np.ndarray
@@ -55,6 +61,8 @@ class SimResult:
     controller: str
     settings: dict = field(default_factory=dict)
     law: str = "ra-oftc"          # the registry name of the law that ran
+    #: the mean torque applied over [t_k, t_k+1) per row (the last row: u there); None where not recorded
+    u_applied: np.ndarray | None = None
 
     # ---- named views
     @property
@@ -107,6 +115,8 @@ class SimResult:
         for i in range(self.n):
             cols[f"q_d[{i + 1}]"] = self.q_d[:, i]
             cols[f"u[{i + 1}]"] = self.u[:, i]
+            if self.u_applied is not None:
+                cols[f"u_applied[{i + 1}]"] = self.u_applied[:, i]
             cols[f"tau_d[{i + 1}]"] = self.tau_d[:, i]
         for name in self.signals:
             for i in range(self.n):
@@ -129,9 +139,10 @@ class SimResult:
     def to_npz(self, path) -> None:
         """Write the result to the compressed NumPy file ``path`` (t, x, u, tau_d, q_d, the signals as
         sig_NAME, the law and the settings as strict JSON); :meth:`from_npz` reads it back."""
+        extra = {} if self.u_applied is None else {"u_applied": self.u_applied}
         np.savez_compressed(path, t=self.t, x=self.x, u=self.u, tau_d=self.tau_d, q_d=self.q_d,
                             settings=_strict_json(self.settings), law=self.law, n_par=self.n_par,
-                            **{f"sig_{k}": v for k, v in self.signals.items()})
+                            **extra, **{f"sig_{k}": v for k, v in self.signals.items()})
 
     def __repr__(self) -> str:
         rows = len(self.t)
@@ -148,4 +159,5 @@ class SimResult:
         law = str(d["law"]) if "law" in d.files else "ra-oftc"
         n_par = int(d["n_par"]) if "n_par" in d.files else d["x"].shape[1] - 4 * n - 2 * n - 3
         return cls(d["t"], d["x"], d["u"], d["tau_d"], d["q_d"], sig, n, n_par,
-                   settings.get("controller", {}).get("controller", "?"), settings, law)
+                   settings.get("controller", {}).get("controller", "?"), settings, law,
+                   u_applied=d["u_applied"] if "u_applied" in d.files else None)

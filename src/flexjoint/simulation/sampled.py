@@ -26,7 +26,7 @@ from ..models.plant import plant_kernel
 from ..models.plant import plant_state_size
 from .disturbance import disturbance_eval
 from .._rk4 import rk4_stage_state, rk4_update
-from .engine import STATUS_DIVERGED, STATUS_OK, _record
+from .engine import STATUS_DIVERGED, STATUS_OK, _record, accumulate_applied
 from .reference import reference_eval
 
 
@@ -187,6 +187,7 @@ def sampled_run(PPs, lp, rp, bounds, steps, levels, dp, x0, every, delay, sens, 
                     w[wl.u + i] = u_hold[i]
                 disturbance_eval(levels, seg, dp, t + c * h, w, wl.tau_d)
                 plant_kernel(pp, xt, kk, st * np_, w, z, 1, 0, kind_, n_, n_par_, n_mc_)
+            accumulate_applied(U_out, r - 1, h, w, wl)        # u_hold, applied over the whole step
             k += 1
             bad = rk4_update(x, kk, h, np_, np_, blowup)
             if bad >= 0:

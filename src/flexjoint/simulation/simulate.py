@@ -7,8 +7,8 @@ from .._errors import ArgumentTypeError
 from ..controllers.registry import law_of, law_of_spec
 from .disturbance import Disturbance
 from .._jit import call_with_dims
-from .engine import (STATUS_DIVERGED, STATUS_OK, allocate_outputs, initial_controller_state, law_dims, n_records, rk4_core, time_grid,
-                     work_size)
+from .engine import (STATUS_DIVERGED, STATUS_OK, allocate_outputs, applied_torque, initial_controller_state,
+                     law_dims, n_records, rk4_core, time_grid, work_size)
 from .limits import check_run, record_floats
 from .result import DivergenceError, SimResult, state_names
 
@@ -199,7 +199,9 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
     N = int(steps.sum())
     R = n_records(N, int(record_every))
     nx = x0_full.size
-    T_out, X_out, U_out, S_out, TAU_out, QD_out = allocate_outputs(R, nx, n, len(SIGNALS))
+    # U_out: u, then the applied torque's integral per record interval (RK4 and the sampled engine)
+    T_out, X_out, U_out, S_out, TAU_out, QD_out = allocate_outputs(R, nx, n, len(SIGNALS),
+                                                                   applied=method != "dopri5")
     if method == "dopri5":
         from .adaptive import STATUS_STEP_TOO_SMALL, integrate, record_times
         from .limits import max_steps
@@ -252,8 +254,9 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
 
     def build(rows):
         sig = {name: S_out[:rows, i * n:(i + 1) * n] for i, name in enumerate(SIGNALS)}
-        return SimResult(T_out[:rows], X_out[:rows], U_out[:rows], TAU_out[:rows], QD_out[:rows], sig,
-                         n, n_par, controller.name, info, law.name)
+        u, ua = applied_torque(T_out[:rows], U_out[:rows], n) if method != "dopri5" else (U_out[:rows], None)
+        return SimResult(T_out[:rows], X_out[:rows], u, TAU_out[:rows], QD_out[:rows], sig,
+                         n, n_par, controller.name, info, law.name, u_applied=ua)
 
     if status != STATUS_OK:
         names = state_names(n, n_par, law)

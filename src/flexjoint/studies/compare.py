@@ -271,7 +271,7 @@ def run_chunk(pts) -> list[dict]:
     from ..controllers.registry import get
     from ..simulation.batch import BatchRun, run_batch
     from ..simulation.stepsize import choose_dt
-    from .sweep import _fixed_dt, _unstable_dt, layout
+    from .sweep import _auto_rtol, _fixed_dt, _unstable_dt, batchable, layout
     rows, runs = [], []
     for p in pts:
         row = {"run_id": p["run_id"], "scenario": p["scenario"], "controller": p["controller"],
@@ -288,7 +288,7 @@ def run_chunk(pts) -> list[dict]:
             row.update(diverged=False, t_diverged=math.nan, diverged_signal="", error="; ".join(exc.problems))
             rows.append(row)
             continue
-        if sc.sampled is not None:
+        if not batchable(sc):             # sampled-data and dopri5 runs: one by one
             rows.append(_single(sc, row))
         else:
             runs.append((sc, row))
@@ -298,7 +298,7 @@ def run_chunk(pts) -> list[dict]:
         dt = _fixed_dt(sc, None)
         if dt is None:     # as run_sweep: the run's own step, rounded down to 3 significant digits
             dt = choose_dt(sc.plant, sc.controller, sc.reference, sc.disturbance, T=s.T, x0=sc.x0,
-                           nominal=sc.nominal).dt
+                           nominal=sc.nominal, rtol=_auto_rtol(sc)).dt
             dt = float(np.floor(dt / 10 ** np.floor(np.log10(dt) - 2)) * 10 ** np.floor(np.log10(dt) - 2))
         key = (s.T, tuple(sc.disturbance.edges(s.T)), tuple(t for t, _ in sc.plant_changes), dt, layout(sc))
         groups.setdefault(key, []).append((sc, row))

@@ -342,16 +342,16 @@ def _run_chunk(points, base_dir, dt_override=None):
             continue
         runs.append((sc, row))
     groups = {}
-    sampled_runs = [(sc, row) for sc, row in runs if sc.sampled is not None]
-    runs = [(sc, row) for sc, row in runs if sc.sampled is None]
-    for sc, row in sampled_runs:           # sampled-data runs: one by one (the batch engine is continuous)
+    sampled_runs = [(sc, row) for sc, row in runs if not batchable(sc)]
+    runs = [(sc, row) for sc, row in runs if batchable(sc)]
+    for sc, row in sampled_runs:           # sampled-data and dopri5 runs: one by one (the batch is RK4, continuous)
         rows.append(_single_row(sc, row))
     for sc, row in runs:
         s = sc.model.simulation
         dt = _fixed_dt(sc, dt_override)
         if dt is None:   # the run's own automatic step, rounded down to 3 significant digits so that twins share a call
             dt = choose_dt(sc.plant, sc.controller, sc.reference, sc.disturbance, T=s.T, x0=sc.x0,
-                           nominal=sc.nominal).dt
+                           nominal=sc.nominal, rtol=_auto_rtol(sc)).dt
             dt = float(np.floor(dt / 10 ** np.floor(np.log10(dt) - 2)) * 10 ** np.floor(np.log10(dt) - 2))
         key = (s.T, tuple(sc.disturbance.edges(s.T)), tuple(t for t, _ in sc.plant_changes),
                sc.model.metrics.model_dump_json(), dt, layout(sc))
@@ -381,6 +381,17 @@ def layout(sc) -> tuple:
     rig = sc.plant.rigid
     return (int(rig.kind), int(rig.n), int(rig.n_par), len(rig.mc), int(sc.reference.kernel().size),
             int(np.concatenate(sc.disturbance.sine_arrays()).size))
+
+
+def batchable(sc) -> bool:
+    """Whether the batch engine (continuous, fixed-step RK4) runs this scenario as simulate() would."""
+    return sc.sampled is None and sc.model.simulation.method == "rk4"
+
+
+def _auto_rtol(sc) -> float:
+    """The automatic RK4 step's accuracy of the scenario (simulation.rtol, default 1e-6)."""
+    r = sc.model.simulation.rtol
+    return 1e-6 if r is None else float(r)
 
 
 def _single_row(sc, row):
