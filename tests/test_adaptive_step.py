@@ -355,6 +355,11 @@ def test_flexjoint_run_takes_the_method(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         main(["run", "paper", "--method", "euler", "--out", str(tmp_path / "e")])
     assert e.value.code == 2 and not (tmp_path / "e").exists()
+    capsys.readouterr()
+    assert main(["run", "paper", "--method", "dopri5", "--plant", "mujoco", "--out", str(tmp_path / "m")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == ("flexjoint: error: --plant mujoco: MuJoCo steps with its own RK4 at a fixed timestep; drop "
+                       "--method dopri5, or run on our engine (--plant ours)") and not (tmp_path / "m").exists()
 
 
 def test_sweeps_run_the_pair_one_by_one():

@@ -469,6 +469,10 @@ def _cmd_run(args) -> int:
     check_out_dir(args.out)
     sc = _load_for_run(args.scenario, args.set, args.method)
     s = sc.model.simulation
+    if args.plant == "mujoco" and s.method == "dopri5":
+        what = "--method dopri5" if args.method else 'simulation.method = "dopri5"'
+        raise ValueError(f"--plant mujoco: MuJoCo steps with its own RK4 at a fixed timestep; drop {what}, or "
+                         f"run on our engine (--plant ours)")
     if args.plant == "mujoco":                  # the guard counts the MuJoCo loop's real cost, before the banner
         from ..simulation.mujoco_plant import CONTROL_RATE_DEFAULT, _sample_grid, check_mujoco_run
         _, step, sub, samples = _sample_grid(s.T, s.dt, args.control_rate or CONTROL_RATE_DEFAULT)
