@@ -268,16 +268,27 @@ def reference_solution(T, quick=False):
     return t, x[:, :2], wall, "DOP853 at rtol = atol = 1e-12"
 
 
-def adaptive_section(out: Path) -> list[str]:
-    """benchmarks/adaptive.py's section of the page being rewritten (or of docs/performance.md), kept as it is:
-    this benchmark does not measure it."""
-    import adaptive
+def kept_section(out: Path, begin: str, end_mark: str) -> list[str]:
+    """The section between ``begin`` and ``end_mark`` of the page being rewritten (or of docs/performance.md),
+    kept as it is: another benchmark measures it (benchmarks/adaptive.py, benchmarks/stiff.py)."""
     for p in (out, HERE.parent / "docs" / "performance.md"):
         doc = p.read_text() if p.exists() else ""
-        start, end = doc.find(adaptive.BEGIN), doc.find(adaptive.END)
+        start, end = doc.find(begin), doc.find(end_mark)
         if 0 <= start < end:
-            return ["", doc[start:end + len(adaptive.END)]]
+            return ["", doc[start:end + len(end_mark)]]
     return []
+
+
+def adaptive_section(out: Path) -> list[str]:
+    """benchmarks/adaptive.py's section, kept (kept_section)."""
+    import adaptive
+    return kept_section(out, adaptive.BEGIN, adaptive.END)
+
+
+def stiff_section(out: Path) -> list[str]:
+    """benchmarks/stiff.py's section, kept (kept_section)."""
+    import stiff
+    return kept_section(out, stiff.BEGIN, stiff.END)
 
 
 def main(argv=None):
@@ -461,6 +472,7 @@ def main(argv=None):
     lines.append((HERE / "performance_notes.md").read_text() if (HERE / "performance_notes.md").exists() else "")
     lines.append(f"\n(The whole benchmark took {time.perf_counter() - t_start:.0f} s.)")
     lines.extend(adaptive_section(Path(args.out)))
+    lines.extend(stiff_section(Path(args.out)))
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -626,6 +626,25 @@ def test_a_continuous_run_records_the_mean_torque_each_step_applied():
     np.testing.assert_array_equal(cols["u_applied[2]"], r3.u_applied[:, 1])
 
 
+def test_the_mean_hold_gives_back_a_quadratic_torque_from_its_means():
+    """hold='mean' reads a table of means over [t_j, t_j+1): the torque it applies is the derivative of the
+    not-a-knot cubic spline through their running integral, exact for a torque quadratic in t (its integral
+    is a cubic), on a non-uniform grid, different per joint."""
+    from flexjoint.controllers.open_loop import mean_torque
+    t = np.cumsum(np.r_[0.0, np.random.default_rng(3).uniform(0.5e-3, 2e-3, 40)])
+
+    def u(x):
+        return np.stack([2.0 - 30.0 * x + 400.0 * x ** 2, -1.5 + 80.0 * x - 900.0 * x ** 2], axis=-1)
+
+    def U(x):                                                   # its integral
+        return np.stack([2.0 * x - 15.0 * x ** 2 + 400.0 / 3 * x ** 3, -1.5 * x + 40.0 * x ** 2 - 300.0 * x ** 3],
+                        axis=-1)
+    means = np.vstack([(U(t[1:]) - U(t[:-1])) / np.diff(t)[:, None], [[7.0, 7.0]]])   # the last row: not read
+    probe = np.linspace(t[0], t[-1], 301)
+    np.testing.assert_allclose(mean_torque(t, means, probe), u(probe), rtol=0, atol=1e-9)
+    assert np.abs(mean_torque(t, means, t[:-1]) - means[:-1]).max() > 1e-3   # not the held means
+
+
 def test_a_continuous_run_replays_from_its_applied_torque():
     """The mean torques of a continuous run, fed back open loop (hold='mean': the smooth torque with those means),
     reproduce its q to 1e-9 rad; the gap is RK4's own, fourth order in dt (measured: RAC 5.1e-10 rad at 1e-4 s,
