@@ -164,3 +164,27 @@ def test_cli_grid_option(tmp_path):
                         "--out", str(tmp_path / "x.parquet")], capture_output=True, text=True, env=env, timeout=300)
     assert p.returncode == 2 and "--grid plant.stiffness: values must be a non-empty TOML list" in p.stderr
     assert not (tmp_path / "x.parquet").exists()
+
+
+def test_a_sweep_honours_the_scenarios_integrator_settings():
+    """simulation.rtol sets the batch's automatic step as it sets simulate()'s; a dopri5 point runs alone,
+    through simulate(), with the metrics simulate(method='dopri5') gives."""
+    from flexjoint import simulate
+    from flexjoint.metrics.table1 import table1_metrics
+    from flexjoint.scenarios.schema import build
+    from flexjoint.simulation.stepsize import choose_dt
+    d = packaged_data("paper")
+    d["simulation"] = {"T": 0.1}
+    spec = SweepSpec(d, None, grid={"simulation.rtol": [1e-6, 1e-9]})
+    rows = {r["param:simulation.rtol"]: r for r in _run_chunk(expand(spec), None)}
+    sc = build(d)
+    for rtol in (1e-6, 1e-9):
+        auto = choose_dt(sc.plant, sc.controller, sc.reference, sc.disturbance, T=0.1, x0=sc.x0, rtol=rtol).dt
+        assert auto / 1.01 < rows[rtol]["dt"] <= auto, (rtol, rows[rtol]["dt"], auto)   # rounded down, 3 digits
+    assert rows[1e-9]["dt"] < 0.5 * rows[1e-6]["dt"]
+    dd = dict(d, simulation={"T": 0.1, "method": "dopri5"})
+    row, = _run_chunk(expand(SweepSpec(dd, None, grid={"controller.gains.Ks": [70.0]})), None)
+    sc = build(dict(dd, controller=dict(dd["controller"], gains=dict(dd["controller"]["gains"], Ks=70.0))))
+    r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs())
+    m = table1_metrics(r, sc.reference.peak_amplitude(), sc.metric_settings())
+    assert row["error"] == "" and row["rms[all]"] == m["rms[all]"] and row["dt"] == r.settings["simulation"]["dt"]
