@@ -35,12 +35,9 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from flexjoint import simulate
-from flexjoint._jit import py
-from flexjoint._layout import work_layout
 from flexjoint.models.plant import plant_state_size
 from flexjoint.scenarios.schema import build, packaged, packaged_data
-from flexjoint.simulation import Disturbance
-from flexjoint.simulation.engine import initial_controller_state, rhs_evaluator
+from flexjoint.simulation.engine import closed_loop_segments
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGET = 1e-6                        # rad, max |q - q_ref|
@@ -50,23 +47,12 @@ def dop853_reference(sc, T, t_out):
     """The closed loop's state at the times t_out (increasing) by DOP853 at rtol = atol = 1e-12, piecewise over
     the disturbance's edges (no plant changes in the packaged two-link scenarios); returns (t -> state, its
     right-hand sides).  Only the states at t_out are kept: a dense output of the whole run took gigabytes."""
-    plant, spec, ref = sc.plant, sc.controller, sc.reference
-    dist = sc.disturbance or Disturbance(n=plant.n)
-    pp, lp, rp = plant.kernel(), spec.kernel(sc.nominal or plant), ref.kernel()
-    bounds, levels, dp = dist.kernel(T)
-    x = np.concatenate([sc.x0, initial_controller_state(pp, lp, rp, sc.x0)])
-    wl = py(work_layout)(int(pp[0]), plant.n, int(lp[4]), int(lp[5]))
-    w = np.zeros(wl.size)
+    bounds, x, fs = closed_loop_segments(sc.plant, sc.controller, sc.reference, sc.disturbance, sc.x0, T,
+                                         sc.nominal)
     t_out = np.asarray(t_out, float)
     X = np.empty((t_out.size, x.size))
     nfev = 0
-    for seg in range(len(bounds) - 1):
-        f = rhs_evaluator(pp, lp, rp, levels, dp, seg, w, wl, x.size)
-
-        def rhs(t, y, f=f):
-            dx = np.empty(y.size)
-            f(t, y, dx)
-            return dx
+    for seg, rhs in enumerate(fs):
         last = seg == len(bounds) - 2
         a, b = bounds[seg], bounds[seg + 1]
         here = (t_out >= a) & ((t_out <= b) if last else (t_out < b))

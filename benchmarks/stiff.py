@@ -16,8 +16,9 @@ q_ref: our engine's RK4 at dt = (automatic dt) / 16, rows every 4 steps, interpo
 (checked: its distance to a run at half that step is printed).  The implicit methods run in Python
 (scipy), so their wall time says nothing about a compiled one; the table gives instead an estimate of a
 compiled implementation's cost in right-hand-side equivalents: right-hand sides + 2 nx per Jacobian +
-each LU decomposition at its measured cost relative to one compiled right-hand side (numpy's lu_factor on
-an nx x nx matrix, this machine) and one LU solve per right-hand side (Newton iterations).  A stiff
+each LU decomposition and one LU solve per right-hand side (Newton iterations), and for the exponential
+method its matrix-vector products, each timed as a compiled loop on this machine against one compiled
+right-hand side of the same loop (rhs_wall).  A stiff
 method is worth compiling where that estimate is at most a third of the pair's right-hand sides.
 """
 from __future__ import annotations
@@ -35,11 +36,8 @@ from scipy.interpolate import CubicSpline
 from scipy.linalg import lu_factor, lu_solve
 
 from flexjoint import simulate
-from flexjoint._jit import py
-from flexjoint._layout import work_layout
 from flexjoint.scenarios.run import load_scenario
-from flexjoint.simulation import Disturbance
-from flexjoint.simulation.engine import initial_controller_state, rhs_evaluator
+from flexjoint.simulation.engine import closed_loop_segments
 from flexjoint.simulation.stepsize import central_jacobian, choose_dt
 
 TARGET = 1e-6
@@ -65,24 +63,10 @@ def reference(sc, T, dt_auto):
 
 
 def rhs_parts(sc, T):
-    """(functions f_seg(t, x) -> dx per disturbance segment, the segments' bounds, x0, one compiled RHS's wall)."""
-    plant, spec, ref = sc.plant, sc.controller, sc.reference
-    dist = sc.disturbance or Disturbance(n=plant.n)
-    pp, lp, rp = plant.kernel(), spec.kernel(sc.nominal or plant), ref.kernel()
-    bounds, levels, dp = dist.kernel(T)
-    x0 = np.concatenate([sc.x0, initial_controller_state(pp, lp, rp, sc.x0)])
-    wl = py(work_layout)(int(pp[0]), plant.n, int(lp[4]), int(lp[5]))
-    w = np.zeros(wl.size)
-    fs = []
-    for s in range(len(bounds) - 1):
-        ev = rhs_evaluator(pp, lp, rp, levels, dp, s, w, wl, x0.size)
-
-        def f(t, x, ev=ev):
-            dx = np.empty(x0.size)
-            ev(t, x, dx)
-            return dx
-        fs.append((f, ev))
-    return fs, np.asarray(bounds, float), x0
+    """(per disturbance segment (f(t, x) -> dx, its in-place evaluator), the segments' bounds, x0)."""
+    bounds, x0, fs = closed_loop_segments(sc.plant, sc.controller, sc.reference, sc.disturbance, sc.x0, T,
+                                          sc.nominal)
+    return [(f, f.evaluator) for f in fs], bounds, x0
 
 
 def implicit(method, sc, T, rtol, atol, t_rows):
@@ -257,6 +241,21 @@ def lu_cost(nx, t_rhs):
     return (t1 - t0) / reps / t_rhs, (t2 - t1) / reps / t_rhs
 
 
+def rhs_wall(sc, kw, dt, repeat: int = 5) -> float:
+    """One compiled right-hand side of this closed loop in the RK4 engine (s): the difference of two runs at
+    the same dt, T and T / 3 (best of ``repeat`` each), over the difference of their evaluations, so that
+    what a run costs besides its steps (the automatic step's Jacobian, allocation) cancels."""
+    def best(T):
+        walls = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **dict(kw, T=T, dt=dt))
+            walls.append(time.perf_counter() - t0)
+        return min(walls), 4 * r.settings["simulation"]["steps"] + 1   # a row is its step's first stage
+    (w1, e1), (w3, e3) = best(kw["T"]), best(kw["T"] / 3)
+    return (w1 - w3) / (e1 - e3)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--T", type=float, default=3.0)
@@ -274,12 +273,9 @@ def main(argv=None) -> int:
         c = choose_dt(sc.plant, sc.controller, sc.reference, sc.disturbance, T=T, x0=sc.x0, nominal=sc.nominal)
         q_ref, ref_gap = reference(sc, T, c.dt)
         kw = dict(T=T, x0=sc.x0, nominal=sc.nominal)
-        t0 = time.perf_counter()
-        rk = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **kw)
-        rk = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **kw)
-        wall = time.perf_counter() - t0
+        rk = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **kw)      # compiled, loaded
         rhs_rk = 4 * rk.settings["simulation"]["steps"]
-        t_rhs = wall / 2 / (rhs_rk + len(rk.t))
+        t_rhs = rhs_wall(sc, kw, c.dt)
         e_rk = float(np.abs(rk.q - q_ref(rk.t)).max())
         nx = rk.x.shape[1]
         best = None

@@ -30,7 +30,7 @@ from flexjoint.models import FlexibleJointPlant, two_link
 from flexjoint.scenarios.schema import build, packaged_data
 from flexjoint.simulation import DivergenceError, Disturbance, Pulse, SimResult, section6_disturbance
 from flexjoint.simulation.adaptive import A, C, D, E, record_times
-from flexjoint.simulation.engine import initial_controller_state, rhs_evaluator, time_grid
+from flexjoint.simulation.engine import closed_loop_segments, rhs_evaluator, time_grid
 from flexjoint.simulation.result import state_names
 
 T = 0.3
@@ -50,20 +50,9 @@ def _run(sc, dist=PULSE, **kw):
 @pytest.fixture(scope="module")
 def dop853(paper):
     """The DOP853 reference (rtol = atol = 1e-12) of the paper loop under PULSE: a function of t -> state."""
-    plant, spec, ref = paper.plant, paper.controller, paper.reference
-    pp, lp, rp = plant.kernel(), spec.kernel(plant), ref.kernel()
-    bounds, levels, dp = PULSE.kernel(T)
-    x = np.concatenate([paper.x0, initial_controller_state(pp, lp, rp, paper.x0)])
-    wl = py(work_layout)(int(pp[0]), plant.n, int(lp[4]), int(lp[5]))
-    w = np.zeros(wl.size)
+    bounds, x, fs = closed_loop_segments(paper.plant, paper.controller, paper.reference, PULSE, paper.x0, T)
     pieces = []
-    for seg in range(len(bounds) - 1):
-        f = rhs_evaluator(pp, lp, rp, levels, dp, seg, w, wl, x.size)
-
-        def rhs(t, y, f=f):
-            dx = np.empty(y.size)
-            f(t, y, dx)
-            return dx
+    for seg, rhs in enumerate(fs):
         sol = solve_ivp(rhs, (bounds[seg], bounds[seg + 1]), x, method="DOP853", rtol=1e-12, atol=1e-12,
                         dense_output=True)
         assert sol.success

@@ -81,6 +81,33 @@ def rhs_evaluator(pp, lp, rp, levels, dp, seg, w, wl, nx):
 _ONE_STEP = np.ones(1, dtype=np.int64)
 
 
+def closed_loop_segments(plant, controller, reference, disturbance, x0, T: float, nominal=None):
+    """One run's closed loop as plain functions, for references and studies outside the engines (scipy's
+    solve_ivp, benchmarks/adaptive.py, benchmarks/stiff.py): (bounds, x, fs) with the disturbance's
+    segment bounds over [0, T], the full start state x (plant state ``x0``, then the controller's reset from
+    it) and per segment fs[s](t, y) -> dy/dt, a new array (:func:`rhs_evaluator` on that segment; each
+    keeps its evaluator as ``fs[s].evaluator``, the in-place form rhs(t, y, dy))."""
+    from .disturbance import Disturbance
+    dist = disturbance or Disturbance(n=plant.n)
+    pp, lp, rp = plant.kernel(), controller.kernel(nominal or plant), reference.kernel()
+    bounds, levels, dp = dist.kernel(T)
+    x0 = np.asarray(x0, float)
+    x = np.concatenate([x0, initial_controller_state(pp, lp, rp, x0)])
+    wl = py(work_layout)(int(pp[0]), plant.n, int(lp[4]), int(lp[5]))
+    w = np.zeros(wl.size)
+    fs = []
+    for seg in range(len(bounds) - 1):
+        ev = rhs_evaluator(pp, lp, rp, levels, dp, seg, w, wl, x.size)
+
+        def f(t, y, ev=ev):
+            dy = np.empty(y.size)
+            ev(t, y, dy)
+            return dy
+        f.evaluator = ev
+        fs.append(f)
+    return np.asarray(bounds, float), x, fs
+
+
 @njit(nrt=False, ir_inline=True)
 def closed_loop_kernel(t, x, seg, pp, lp, rp, levels, dp, dx, do, sig, so, w, inputs,
                        l, S_, code_, law_, kind_, n_, n_par_, n_mc_):
