@@ -322,10 +322,18 @@ def test_the_scenario_refuses_what_the_pair_cannot_run_all_at_once():
     with pytest.raises(ScenarioError) as exc:
         build(d)
     msg = str(exc.value)
-    for needle in ("simulation.rtol: must be positive", "simulation.atol: must be positive",
+    for needle in ("simulation.rtol: must be positive",
                    'simulation.dt: method = "dopri5" chooses its own steps',
                    'simulation.method: "dopri5" runs the continuous loop only'):
         assert needle in msg, (needle, msg)
+    d = set_path(packaged_data("paper"), "simulation", {"T": 0.05, "atol": -1.0, "method": "dopri5"})
+    with pytest.raises(ScenarioError, match=r"simulation.atol: must be a positive finite number or 20 of them"):
+        build(d)
+    with pytest.raises(ScenarioError, match=r"simulation.atol: must be a positive finite number or 20 of them "
+                                            r"\(plant then controller state\), got \[1.0, 2.0\]"):
+        build(set_path(d, "simulation.atol", [1.0, 2.0]))       # refused at load, before any run
+    with pytest.raises(ScenarioError, match=r"simulation.rtol: must be in \[1e-13, 1\) for method='dopri5'"):
+        build(set_path(set_path(d, "simulation.atol", 1e-6), "simulation.rtol", 2.0))
     with pytest.raises(ScenarioError, match='simulation.atol: only method = "dopri5" takes atol'):
         build(set_path(packaged_data("paper"), "simulation.atol", 1e-6))
     with pytest.raises(ScenarioError, match="simulation.method"):

@@ -971,13 +971,21 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
         if s.rtol is not None and not (np.isfinite(s.rtol) and s.rtol > 0):
             raise ScenarioError(f"simulation.rtol: must be positive, got {s.rtol:g}")
     with bad.section():
-        if s.atol is not None:
-            if s.method != "dopri5":
-                raise ScenarioError('simulation.atol: only method = "dopri5" takes atol (RK4\'s automatic step '
-                                    'follows rtol); set simulation.method = "dopri5" or drop atol')
-            a = np.atleast_1d(np.asarray(s.atol, float))
-            if not np.all(np.isfinite(a) & (a > 0)):
-                raise ScenarioError(f"simulation.atol: must be positive, got {_fmt_input(s.atol)}")
+        if s.atol is not None and s.method != "dopri5":
+            raise ScenarioError('simulation.atol: only method = "dopri5" takes atol (RK4\'s automatic step '
+                                'follows rtol); set simulation.method = "dopri5" or drop atol')
+    with bad.section():             # the pair's own tolerance rules, with the state's size when it is known
+        if s.method == "dopri5" and (s.rtol is None or s.rtol > 0):
+            from ..controllers.registry import law_of_spec
+            from ..simulation.adaptive import ATOL, RTOL, check_tolerances
+            nx = None
+            if spec is not None and plant is not None:
+                n_par = int(spec.kernel(nominal or plant)[4])
+                nx = plant.state_size + law_of_spec(spec).state_size(plant.n, n_par)
+            try:
+                check_tolerances(RTOL if s.rtol is None else s.rtol, ATOL if s.atol is None else s.atol, nx)
+            except ValueError as exc:
+                raise ScenarioError(str(exc)) from None
     with bad.section():
         if s.method == "dopri5" and s.dt is not None:
             raise ScenarioError(f'simulation.dt: method = "dopri5" chooses its own steps; drop dt, or use '
