@@ -252,7 +252,10 @@ def test_truncated_part_is_named_set_aside_and_redone(capsys, tmp_path):
     part.write_bytes(part.read_bytes()[:100])                         # cut short
     rc, o, err = cli(capsys, "sweep", f, "--out", out, "--chunk", "2", "--quiet")
     assert rc == 0 and "4 runs" in o
-    assert len(err) == 1 and part.name in err[0] and "damaged" in err[0] and "redone" in err[0]
+    # one line for the damaged part; the design rule's warning on RAC at K = 3000 may come too (once per
+    # process, so it depends on what ran before in this worker)
+    said = [ln for ln in err if "design rule" not in ln]
+    assert len(said) == 1 and part.name in said[0] and "damaged" in said[0] and "redone" in said[0], err
     assert (tmp_path / "s.parquet.parts" / "damaged" / part.name).exists()
     again = pd.read_parquet(out).sort_values("run_id").reset_index(drop=True)
     pd.testing.assert_frame_equal(first[["run_id", "rms[all]"]], again[["run_id", "rms[all]"]])
