@@ -25,7 +25,6 @@ import argparse
 import datetime
 import os
 import platform
-import statistics
 import subprocess
 import sys
 import time
@@ -38,6 +37,8 @@ from flexjoint import simulate
 from flexjoint.models.plant import plant_state_size
 from flexjoint.scenarios.schema import build, packaged, packaged_data
 from flexjoint.simulation.engine import closed_loop_segments
+
+from _timing import median_time as timed   # benchmarks/_timing.py: the benchmarks' one timer
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGET = 1e-6                        # rad, max |q - q_ref|
@@ -114,16 +115,6 @@ def settings_grid(nx: int, npl: int, n: int):
         a[2 * n:npl] = 1e-4                    # q', theta' (rad/s)
         out.append((f"per block (q, theta 1e-6 rad; rates 1e-4 rad/s; controller 1e3), rtol {rtol:g}", rtol, a))
     return out
-
-
-def timed(fn, repeat):
-    fn()
-    ts = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts)
 
 
 def bench(name: str, repeat: int, reference: str = "dop853"):

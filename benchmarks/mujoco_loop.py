@@ -25,12 +25,12 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import statistics
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from _timing import median_time as _median   # benchmarks/_timing.py: the benchmarks' one timer
 
 HERE = Path(__file__).resolve().parent
 BEGIN = "<!-- mujoco benchmark: begin (benchmarks/mujoco_loop.py --report writes this section) -->"
@@ -79,16 +79,6 @@ def _ur5_scenario(law, T):
                    ("plant.stiffness", UR5_K), ("simulation.T", T), ("simulation.record_every", 1)):
         d = set_path(d, key, v)
     return build(_pinned(d, law))
-
-
-def _median(fn, repeat):
-    fn()                                                   # warm-up: compile, caches
-    ts = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts)
 
 
 def speed(name: str, T: float = 1.0, repeat: int = 5, say=print) -> dict:

@@ -153,14 +153,14 @@ def _record(r, t, x, sig, w, wl, T_out, X_out, U_out, S_out, TAU_out, QD_out):
 
 
 @njit(nrt=False, ir_inline=True)
-def accumulate_applied(U_out, r, a, w, wl):
-    """U_out[r, n + i] += a u_i for i < n: the integral of the applied torque over row r's interval
-    [t_r, t_r+1), a = the quadrature weight times the step (RK4: h/6, h/3, h/3, h/6 for its four stages;
-    a held torque: h).  Nothing where U_out has only n columns (the batch, the right-hand side alone)."""
-    n = wl.n
+def accumulate_applied(U_out, r, a, w, u_at, n):
+    """U_out[r, n + i] += a w[u_at + i] for i < n: the integral of the applied torque u (at w[u_at:]) over row
+    r's interval [t_r, t_r+1), a = the quadrature weight times the step (RK4: h/6, h/3, h/3, h/6 for its four
+    stages; a held torque: h).  Nothing where U_out has only n columns (the batch, the right-hand side
+    alone) or before the first row."""
     if U_out.shape[1] >= 2 * n and r >= 0:
         for i in range(n):
-            U_out[r, n + i] += a * w[wl.u + i]
+            U_out[r, n + i] += a * w[u_at + i]
 
 
 def applied_torque(T, U, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -238,7 +238,7 @@ def rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
                     if final:
                         break
                 # the torque this stage applies, in RK4's quadrature of its integral over the step
-                accumulate_applied(U_out, r - 1, (h / 3.0 if st == 1 or st == 2 else h / 6.0), w, wl)
+                accumulate_applied(U_out, r - 1, (h / 3.0 if st == 1 or st == 2 else h / 6.0), w, wl.u, n)
             if final:
                 break
             k += 1

@@ -41,7 +41,7 @@ from .._jit import call_with_dims, njit
 from .._layout import work_layout  # noqa: F401  (the law's work layout: controller_step reads it)
 from ..controllers.discrete import ST_INPUT, controller_step
 from .disturbance import Disturbance
-from .engine import applied_torque
+from .engine import accumulate_applied, applied_torque
 from .limits import check_run
 from .reference import reference_eval
 from .result import DivergenceError, SimResult, state_names
@@ -208,9 +208,7 @@ def mujoco_loop(fn, m_ptr, d_ptr, qpos, qvel, ctrl, qfrc, qpos_idx, dof_idx, act
             for i in range(n):
                 qfrc[dof_idx[i]] = rbuf[3 * n + i]   # eq. (22): tau_d on the links
             mj_call(fn, m_ptr, d_ptr)                # MuJoCo's own RK4 step (mj_step)
-            if U_out.shape[1] >= 2 * n and r > 0:   # the held torque's integral over the record interval
-                for i in range(n):
-                    U_out[r - 1, n + i] += dt * w[u_at + i]
+            accumulate_applied(U_out, r - 1, dt, w, u_at, n)   # the held torque, over the record interval
             if s == sub - 1 or (j + 1) % record_every == 0:
                 for i in range(2 * n):
                     x[i] = qpos[qpos_idx[i]]

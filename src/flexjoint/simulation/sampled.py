@@ -187,7 +187,7 @@ def sampled_run(PPs, lp, rp, bounds, steps, levels, dp, x0, every, delay, sens, 
                     w[wl.u + i] = u_hold[i]
                 disturbance_eval(levels, seg, dp, t + c * h, w, wl.tau_d)
                 plant_kernel(pp, xt, kk, st * np_, w, z, 1, 0, kind_, n_, n_par_, n_mc_)
-            accumulate_applied(U_out, r - 1, h, w, wl)        # u_hold, applied over the whole step
+            accumulate_applied(U_out, r - 1, h, w, wl.u, n)   # u_hold, applied over the whole step
             k += 1
             bad = rk4_update(x, kk, h, np_, np_, blowup)
             if bad >= 0:
