@@ -2,6 +2,8 @@
 commands cold and warm.
 
     python benchmarks/compile_times.py          # prints the section of docs/performance.md
+    python benchmarks/compile_times.py --numba-flags        # flexjoint/_numba_flags.py on and off
+    python benchmarks/compile_times.py --versions OLD/src   # cold compare and paper: another tree against this
 
 Every figure is a fresh process (an interpreter as a user starts it) with a NUMBA_CACHE_DIR of its own:
 empty ("cold") or filled by the steps named.  CPU seconds are the process's own (user + system; what the
@@ -122,10 +124,10 @@ def _jobs(jobs, cache: str, env: dict | None = None) -> list[dict]:
     return [json.loads(ln) for ln in p.stdout.splitlines() if ln.startswith("{")]
 
 
-def _process(args, cache: str, cwd: str | None = None) -> float:
+def _process(args, cache: str, cwd: str | None = None, env: dict | None = None) -> float:
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "flexjoint", *args], env=_env(cache), cwd=cwd, capture_output=True,
-                   text=True, check=True)
+    subprocess.run([sys.executable, "-m", "flexjoint", *args], env={**_env(cache), **(env or {})}, cwd=cwd,
+                   capture_output=True, text=True, check=True)
     return time.perf_counter() - t0
 
 
@@ -184,6 +186,57 @@ def commands(say=print) -> dict:
     return out
 
 
+def numba_flags(say=print, rounds: int = 2) -> list[str]:
+    """flexjoint/_numba_flags.py measured: each engine of RA-OFTC on the two-link and the 3-link arm, and a cold
+    `flexjoint paper`, with numba's own flag comparisons (FLEXJOINT_NUMBA_FLAGS=0) and with ours, alternating
+    in rounds so that both see the same machine.  Returns the lines of a markdown table (CPU s, medians)."""
+    import statistics
+    cpu: dict = {}
+    for k in range(rounds):
+        for flags in ("0", "1") if k % 2 == 0 else ("1", "0"):
+            env = {"FLEXJOINT_NUMBA_FLAGS": flags, "FLEXJOINT_COMPILE_HELPER": "0"}
+            for robot, name in (("two-link", "paper"), ("3-link", "three-link-tracking")):
+                say(f"(k) numba flags {flags}, round {k + 1}: {robot} ...")
+                with tempfile.TemporaryDirectory() as d:
+                    for r in _jobs([[name, "ra-oftc", e] for e in ENGINES], d, env):
+                        what = r["what"] if isinstance(r["what"], str) else r["what"][2]
+                        cpu.setdefault((robot, what, flags), []).append(r["cpu"])
+            with tempfile.TemporaryDirectory() as d:
+                say(f"(k) numba flags {flags}, round {k + 1}: flexjoint paper cold ...")
+                cpu.setdefault(("`flexjoint paper` cold (wall s, helper on)", "", flags), []).append(
+                    _process(["paper", "--out", str(Path(d) / "p"), "--quiet"], str(Path(d) / "c"),
+                             env={"FLEXJOINT_NUMBA_FLAGS": flags}))
+    L = ["| robot | engine | numba's own (CPU s) | faster flags (CPU s) | ratio |", "|---|---|---|---|---|"]
+    for (robot, what, flags) in cpu:
+        if flags != "0":
+            continue
+        a, b = statistics.median(cpu[robot, what, "0"]), statistics.median(cpu[robot, what, "1"])
+        L.append(f"| {robot} | {what} | {a:.1f} | {b:.1f} | {b / a:.2f} |")
+    return L
+
+
+def versions(old_src: str, say=print, rounds: int = 1) -> list[str]:
+    """Cold `flexjoint compare` and `flexjoint paper` (wall s, an empty cache each), the source tree at
+    ``old_src`` (on PYTHONPATH) against this one, alternating so that both see the same machine.  Returns the
+    lines of a markdown table (medians over ``rounds``)."""
+    import statistics
+    walls: dict = {}
+    for k in range(rounds):
+        for which in ("old", "new") if k % 2 == 0 else ("new", "old"):
+            env = {"PYTHONPATH": old_src} if which == "old" else {}
+            for what, args in (("`flexjoint compare`", ["compare", "--quiet"]), ("`flexjoint paper`",
+                                                                                  ["paper", "--quiet"])):
+                with tempfile.TemporaryDirectory() as d:
+                    say(f"(k) {which}: {what} cold, round {k + 1} ...")
+                    walls.setdefault((what, which), []).append(
+                        _process([*args, "--out", str(Path(d) / "o")], str(Path(d) / "c"), env=env))
+    L = ["| command, empty cache | before (wall s) | after (wall s) | ratio |", "|---|---|---|---|"]
+    for what in ("`flexjoint compare`", "`flexjoint paper`"):
+        a, b = statistics.median(walls[what, "old"]), statistics.median(walls[what, "new"])
+        L.append(f"| {what} | {a:.1f} | {b:.1f} | {b / a:.2f} |")
+    return L
+
+
 def report(say=print) -> tuple[list[str], dict]:
     """The (k) section of docs/performance.md and its figures."""
     rows = engine_costs(say=say)
@@ -214,5 +267,12 @@ def report(say=print) -> tuple[list[str], dict]:
 
 
 if __name__ == "__main__":
+    if "--versions" in sys.argv:            # --versions OLD_SRC: the commands cold, that tree against this one
+        print("\n".join(versions(sys.argv[sys.argv.index("--versions") + 1],
+                                  say=lambda m: print(m, file=sys.stderr, flush=True))))
+        sys.exit(0)
+    if "--numba-flags" in sys.argv:
+        print("\n".join(numba_flags(say=lambda m: print(m, file=sys.stderr, flush=True))))
+        sys.exit(0)
     lines, _ = report(say=lambda m: print(m, file=sys.stderr, flush=True))
     print("\n".join(lines))

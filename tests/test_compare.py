@@ -1,5 +1,8 @@
 """`flexjoint compare` (studies/compare.py, report/compare_html.py), CI-sized: T = 0.3 s, two controllers,
-two scenarios (one through the batch engine, one sampled-data run by run)."""
+two scenarios (one continuous, one sampled-data, both run by run; the batch engine's path, which a group takes
+when it fills the lanes, is checked against them below)."""
+import json
+import os
 import re
 
 import numpy as np
@@ -170,3 +173,77 @@ def test_dask_gives_the_same_rows(done, tmp_path):
     b = dk.league.set_index("controller")
     for m, _, _ in METRICS:
         np.testing.assert_array_equal(a.loc[CTRLS, m].to_numpy(), b.loc[CTRLS, m].to_numpy())
+
+
+def test_a_group_runs_in_the_batch_or_one_by_one_with_the_same_rows(monkeypatch):
+    """A group of continuous runs that fills the lanes goes to the batch engine, a smaller one runs one by one
+    at the group's step: the rows agree (e and u exactly, metrics to the rounding of the batch's time grid),
+    a group of BATCH_MIN members or more takes the batch, and the payload scenario (a plant change: a group of
+    its own) and the sampled-data one run alone either way."""
+    from flexjoint.studies import compare
+    scs = [scenario(n) for n in ("paper", "soft-joints", "model-error", "payload", "encoders")]
+    pts = points(CTRLS, scs, T=0.2)
+    _, work = compare.plan_chunk(pts)
+    assert [e for e, _, _ in work] == ["single"] * len(work)
+    assert sorted(len(m) for e, _, m in work) == [1, 1, 1, 1, 3, 3]     # per law: 3 share a grid; payload, encoders
+    one = {r["run_id"]: r for r in compare.run_chunk(pts)}
+    monkeypatch.setattr(compare, "BATCH_MIN", 3)
+    _, work = compare.plan_chunk(pts)
+    assert sorted((e, len(m)) for e, _, m in work) == [("batch", 3)] * 2 + [("single", 1)] * 4
+    batch = {r["run_id"]: r for r in compare.run_chunk(pts)}
+    assert set(one) == set(batch) == {p["run_id"] for p in pts}
+    for rid, a in one.items():
+        b = batch[rid]
+        assert a["error"] == b["error"] == "" and a["diverged"] == b["diverged"] is False, (a["scenario"], a["error"])
+        assert a["dt"] == b["dt"]
+        for m, _, _ in METRICS:
+            np.testing.assert_allclose(a[m], b[m], rtol=1e-12, atol=0, err_msg=f"{a['scenario']} {m}")
+        traces = [k for k in a if k.startswith(("trace_e", "trace_u"))]
+        assert len(traces) == 4
+        for k in traces:
+            np.testing.assert_array_equal(a[k], b[k])
+        np.testing.assert_allclose(a["trace_t"], b["trace_t"], rtol=0, atol=1e-12)
+
+
+def test_an_automatic_step_group_one_by_one_runs_at_the_batchs_step_and_grid(monkeypatch):
+    """A robot's task has no dt: the group's step is the automatic one rounded down to 3 digits, and a run one by
+    one takes that step and records every step, as the batch does (not the scenario's own automatic dt)."""
+    from flexjoint.studies import compare
+    pts = points(["ra-oftc"], compare.robot_scenarios(["three-link"], 0.2), T=0.2)
+    (one,) = compare.run_chunk(pts)
+    monkeypatch.setattr(compare, "BATCH_MIN", 1)
+    assert [e for e, _, _ in compare.plan_chunk(pts)[1]] == ["batch"]
+    (batch,) = compare.run_chunk(pts)
+    assert one["error"] == batch["error"] == "" and not one["diverged"]
+    assert one["dt"] == batch["dt"] and one["dt"] == pytest.approx(float(f"{one['dt']:.3g}"), rel=1e-12)
+    assert len(one["trace_t"]) == len(batch["trace_t"])
+    for m, _, _ in METRICS:
+        np.testing.assert_allclose(one[m], batch[m], rtol=1e-12, atol=0, err_msg=m)
+
+
+def test_a_cold_compare_compiles_the_later_laws_beside(monkeypatch):
+    """On a cold cache the helper gets the chunks after the first whose law was never compiled, last first;
+    on a warm one it is not started.  What it runs compiles every engine that run_chunk then uses: after it,
+    run_chunk adds no compiled signature to any of the package's kernels."""
+    from flexjoint import _jit
+    from flexjoint.studies import compare
+    pts = points(["ra-oftc", "rac", "pd-gravity"], [scenario(n) for n in ("paper", "payload", "encoders")], T=0.2)
+    chunks = [pts[i:i + 3] for i in range(0, len(pts), 3)]
+    started = []
+    monkeypatch.setattr(_jit, "compile_in_background", lambda target, payload=None, **kw: started.append(
+        (target, payload)) or "proc")
+    monkeypatch.setattr(_jit, "is_cached", lambda fn: False)
+    assert compare.compile_later_chunks(chunks) == "proc"
+    assert started == [("flexjoint.studies.compare:compile_beside", [chunks[2], chunks[1]])]
+    monkeypatch.setattr(_jit, "is_cached", lambda fn: True)
+    assert compare.compile_later_chunks(chunks) is None and len(started) == 1
+    if os.environ.get("NUMBA_DISABLE_JIT") == "1":
+        return
+    json.loads(json.dumps(chunks))                       # the payload travels as JSON
+    done = compare.compile_beside(chunks[1:2])
+    assert done == {"ran": [("single", "rac", 1), ("single", "rac", 1), ("single", "rac", 1)], "failed": []}
+    before = {k: set(d.overloads) for k, d in _jit.DISPATCHERS.items()}
+    rows = compare.run_chunk(chunks[1])
+    after = {k: set(d.overloads) for k, d in _jit.DISPATCHERS.items()}
+    assert {k: v - before.get(k, set()) for k, v in after.items() if v - before.get(k, set())} == {}
+    assert [r["error"] for r in rows] == ["", "", ""]

@@ -345,6 +345,24 @@ def test_to_csv(tmp_path, small_result):
     np.testing.assert_allclose(data[:, col], r.u_applied[:, 0], rtol=1e-15)
     col = header.index("Phi[1]")
     np.testing.assert_allclose(data[:, col], r.signals["Phi"][:, 0], rtol=1e-15)
+    # every value is written as a decimal that reads back to the same float64: the file is the run, exactly
+    np.testing.assert_array_equal(data, np.column_stack(list(r.columns().values())))
+
+
+def test_to_csv_writes_non_finite_values_and_reads_back_exactly(tmp_path, small_result):
+    """A diverged run's partial trace may hold inf and NaN; extremes and signed zeros keep their bits."""
+    import dataclasses
+    r = small_result
+    x = r.x.copy()
+    x[1, 0], x[2, 1], x[3, 2], x[4, 3] = np.nan, np.inf, -np.inf, -0.0
+    x[5, 0], x[5, 1] = 5e-324, 1.7976931348623157e308
+    bad = dataclasses.replace(r, x=x)
+    path = tmp_path / "bad.csv"
+    bad.to_csv(path)
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    want = np.column_stack(list(bad.columns().values()))
+    np.testing.assert_array_equal(data, want)
+    assert np.signbit(data[4, 4]) and data[5, 1] == 5e-324
 
 
 def test_to_pandas(small_result):
@@ -375,3 +393,24 @@ def test_npz_round_trip(tmp_path, small_result):
     assert back.settings == json.loads(json.dumps(r.settings))
     np.testing.assert_array_equal(back.e, r.e)
     np.testing.assert_array_equal(back.d_hat, r.d_hat)
+
+
+def test_npz_of_an_earlier_version_compressed_reads_back(tmp_path, small_result):
+    """to_npz writes an uncompressed file now; the compressed files that earlier versions wrote still read."""
+    import zipfile
+    r = small_result
+    plain, packed = tmp_path / "now.npz", tmp_path / "before.npz"
+    r.to_npz(plain)
+    with zipfile.ZipFile(plain) as z:
+        assert {i.compress_type for i in z.infolist()} == {zipfile.ZIP_STORED}
+        names = z.namelist()
+    d = dict(np.load(plain))
+    np.savez_compressed(packed, **d)
+    with zipfile.ZipFile(packed) as z:
+        assert {i.compress_type for i in z.infolist()} == {zipfile.ZIP_DEFLATED} and z.namelist() == names
+    back = SimResult.from_npz(packed)
+    for name in ("t", "x", "u", "tau_d", "q_d", "u_applied"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(r, name))
+    for k in SIGNALS:
+        np.testing.assert_array_equal(back.signals[k], r.signals[k])
+    assert back.settings == json.loads(json.dumps(r.settings)) and back.law == r.law

@@ -221,3 +221,58 @@ def test_a_robot_never_seen_compiles_nothing(tmp_path, seeded_cache):
     got = json.loads(out.stdout.strip().splitlines()[-1])
     assert got["n"] == 4
     assert got["misses"] == 0, got["compiled"]
+
+
+@pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1", reason="numba's compiler flags: JIT only")
+def test_the_faster_flag_comparisons_give_numbas_own_results():
+    """flexjoint/_numba_flags.py replaces numba's TargetConfig.values and __hash__; on the flags of a real
+    compilation (recorded as numba's overload cache sees them) and on flags with options set at random, both
+    give exactly numba's own dict (values and order), hash and equality."""
+    import random
+
+    import numba
+    from numba.core import compiler, targetconfig
+
+    from flexjoint import _numba_flags as nf
+    assert nf.INSTALLED and compiler.Flags.values is nf.values and compiler.Flags.__hash__ is nf.hash_flags
+    seen = []
+    top = targetconfig.ConfigStack.top_or_none
+
+    def record(cls):
+        f = top.__func__(cls)
+        if f is not None:
+            seen.append(f.copy())
+        return f
+    targetconfig.ConfigStack.top_or_none = classmethod(record)
+    try:
+        k = random.Random(7).randint(1, 10 ** 9)     # a function no cache holds: it compiles here
+
+        @numba.njit(error_model="numpy")
+        def f(n):
+            a = np.empty(n)
+            for i in range(n):
+                a[i] = math.sin(i) + k
+            return a.sum()
+        import math
+        f(3)
+    finally:
+        targetconfig.ConfigStack.top_or_none = top
+    assert seen, "no flags recorded"
+    rng = random.Random(0)
+    bools = [name for name, o in compiler.Flags.options.items() if isinstance(o.default, bool)]
+    for _ in range(20):
+        g = compiler.Flags()
+        for name in rng.sample(bools, 6):
+            setattr(g, name, rng.random() < 0.5)
+        seen.append(g)
+    seen.append(compiler.Flags())
+    own_values, own_hash = nf.ORIGINAL["values"], nf.ORIGINAL["__hash__"]
+    for a in seen:
+        assert list(a.values().items()) == list(own_values(a).items())
+        assert hash(a) == own_hash(a)
+        for b in seen[:8]:
+            assert (a == b) == (own_values(a) == own_values(b))
+    # the set options matter: two flags that differ in one option compare unequal, as numba's do
+    g, h = compiler.Flags(), compiler.Flags()
+    h.nrt = not g.nrt
+    assert g != h and own_values(g) != own_values(h) and g == compiler.Flags()

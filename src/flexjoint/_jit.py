@@ -18,6 +18,7 @@ import numba
 import numpy as np
 
 from . import _cache
+from . import _numba_flags  # noqa: F401  (numba's flag comparisons, faster and the same: compile time)
 from ._kinds import TWO_LINK
 
 
@@ -324,9 +325,11 @@ def is_cached(fn) -> bool:
 HELPER_ENV = "FLEXJOINT_COMPILE_HELPER"
 
 
-def compile_in_background(target: str, min_cores: int = 2):
+def compile_in_background(target: str, min_cores: int = 2, payload=None):
     """Start a helper process that runs ``target`` ('package.module:function'), which compiles
-    kernels into the shared cache, while this process goes on compiling others.
+    kernels into the shared cache, while this process goes on compiling others.  ``payload``: a
+    JSON-able value passed to it (``function(payload)``; through a temporary file that the helper
+    removes once read).
 
     numba compiles on one core; a cold start of the main job is compile-bound, so
     independent kernels (the metrics) compile beside the engine on a second core.
@@ -343,9 +346,23 @@ def compile_in_background(target: str, min_cores: int = 2):
     if os.environ.get(HELPER_ENV):                   # a helper starts no helper of its own
         return None
     mod, func = target.split(":")
+    code, path = f"import {mod} as m; m.{func}()", None
+    if payload is not None:
+        import json
+        import tempfile
+        fd, path = tempfile.mkstemp(prefix="flexjoint-helper-", suffix=".json")
+        with os.fdopen(fd, "w") as f:
+            json.dump(payload, f)
+        code = (f"import json, os, {mod} as m\nwith open({path!r}) as f:\n    d = json.load(f)\n"
+                f"os.unlink({path!r})\nm.{func}(d)")
     # the helper inherits the environment, so it computes the same cache folder (CACHE_DIR)
-    proc = subprocess.Popen([sys.executable, "-c", f"import {mod} as m; m.{func}()"],
-                            env=dict(os.environ, **{HELPER_ENV: "1"}),
+    proc = subprocess.Popen([sys.executable, "-c", code], env=dict(os.environ, **{HELPER_ENV: "1"}),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    atexit.register(lambda: proc.poll() is None and proc.kill())
+
+    def stop():
+        if proc.poll() is None:
+            proc.kill()
+        if path is not None and os.path.exists(path):        # killed before it read its payload
+            os.unlink(path)
+    atexit.register(stop)
     return proc

@@ -131,16 +131,26 @@ class SimResult:
 
     def to_csv(self, path) -> None:
         """Write every recorded signal to the CSV file ``path``: a header of the :meth:`columns` names (t
-        first, in s; angles in rad, torques in Nm), then one row per recorded sample."""
+        first, in s; angles in rad, torques in Nm), then one row per recorded sample.
+
+        Each value is written as the shortest decimal that reads back to the same float64 (so the file
+        round-trips exactly), by pyarrow's CSV writer: 4.7 times faster than numpy.savetxt on a 30001-row
+        run (docs/performance-notes.md, 'A warm command')."""
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
         cols = self.columns()
-        header = ",".join(cols)
-        np.savetxt(path, np.column_stack(list(cols.values())), delimiter=",", header=header, comments="")
+        table = pa.table({f"c{i}": np.ascontiguousarray(v, dtype=float) for i, v in enumerate(cols.values())})
+        with open(path, "wb") as fh:          # the header as written by us: pyarrow would quote the names
+            fh.write((",".join(cols) + "\n").encode())
+            pacsv.write_csv(table, fh, write_options=pacsv.WriteOptions(include_header=False))
 
     def to_npz(self, path) -> None:
-        """Write the result to the compressed NumPy file ``path`` (t, x, u, tau_d, q_d, the signals as
-        sig_NAME, the law and the settings as strict JSON); :meth:`from_npz` reads it back."""
+        """Write the result to the NumPy file ``path`` (t, x, u, tau_d, q_d, the signals as sig_NAME, the law
+        and the settings as strict JSON); :meth:`from_npz` reads it back (and reads the compressed files of
+        earlier versions).  Not compressed: on a 30001-row run deflate saved 18 % of the size and took
+        0.47 s, 40 times the write itself (docs/performance-notes.md, 'A warm command')."""
         extra = {} if self.u_applied is None else {"u_applied": self.u_applied}
-        np.savez_compressed(path, t=self.t, x=self.x, u=self.u, tau_d=self.tau_d, q_d=self.q_d,
+        np.savez(path, t=self.t, x=self.x, u=self.u, tau_d=self.tau_d, q_d=self.q_d,
                             settings=_strict_json(self.settings), law=self.law, n_par=self.n_par,
                             **extra, **{f"sig_{k}": v for k, v in self.signals.items()})
 

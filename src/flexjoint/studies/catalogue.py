@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 
 from ..scenarios.schema import packaged_data
-from .plot import plot_sweep
 from .sweep import SweepSpec, run_sweep
 
 FILTER_KEYS = "controller.gains.A1|controller.gains.B1|controller.gains.A2|controller.gains.B2"
@@ -159,6 +158,7 @@ def run_study(name: str, out: Path, dask_address: str | None = None, progress: b
         run_conservatism(out, progress=say)
         return 0
     spec = STUDIES[name]()
+    from .plot import plot_sweep           # here: matplotlib is not needed to name the studies (the CLI's parser)
     from .sweep import validate
     validate(spec)                                   # sized and checked before the folder is made
     client = connect_dask(dask_address) if dask_address else None

@@ -19,9 +19,11 @@ for RA-OFTC and RAC are the paper's gains). The scenario's ``[controller]`` tabl
 
 Runs go through the sweep machinery (studies/sweep.py): the same resumable Parquet parts
 (DIR/runs.parquet.parts), lock, damaged-part handling, Dask submission and progress bar. Within a chunk,
-continuous runs go to the batch engine (simulation/batch.py), grouped as run_sweep groups them, with their
-e and u signals returned. Sampled-data runs go one by one through ``simulate``. A run that diverges in the
-batch is run again alone, so that its partial trace up to the blow-up can be drawn.
+continuous runs that share a time grid are grouped as run_sweep groups them; a group that fills the batch
+engine's lanes (:data:`BATCH_MIN`) goes to it (simulation/batch.py), with its e and u signals returned, a
+smaller one runs one by one through ``simulate`` at the group's step (the same rows, for less compilation).
+Sampled-data runs go one by one through ``simulate``. A run that diverges in the batch is run again alone,
+at the same step, so that its partial trace up to the blow-up can be drawn.
 
 Per (scenario, controller) the league table gives:
 
@@ -242,12 +244,17 @@ def _nan_metrics(row):
     row.update({m: math.nan for m, _, _ in METRICS})
 
 
-def _single(sc, row):
-    """One run through simulate (sampled-data runs, and a batch member that diverged: its partial trace)."""
+def _single(sc, row, dt=None):
+    """One run through simulate (sampled-data runs, the members of a small group, and a batch member that
+    diverged: its partial trace).  ``dt``: the group's step (continuous runs), recorded at every step as the
+    batch records them."""
     from ..simulation import DivergenceError, simulate
     T = sc.model.simulation.T
+    kw = sc.simulate_kwargs()
+    if dt is not None:
+        kw.update(dt=dt, record_every=1, rtol=None)
     try:
-        r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs())
+        r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **kw)
     except DivergenceError as exc:
         _nan_metrics(row)
         row.update(diverged=True, t_diverged=float(exc.t), diverged_signal=exc.signal, error="")
@@ -265,14 +272,25 @@ def _single(sc, row):
     return row
 
 
-def run_chunk(pts) -> list[dict]:
-    """Run points; one row each (metrics, divergence, decimated e and u).  Continuous runs that share a time
-    grid go to the batch engine together; sampled-data runs one by one."""
+#: a group of continuous runs that share a time grid goes to the batch engine only when it fills its lanes
+#: (simulation/lanes.py's LANES, 8): a smaller group runs one by one through simulate, with the group's step.
+#: The rows are the same either way (the batch's rows equal simulate's, tests/test_batch.py); what differs is
+#: the cost.  A group of the paper set holds one law's three to four continuous scenarios, and on a cold cache
+#: the batch engine of a law compiles in about twice the time of its single-run engine, which the sampled-data
+#: scenario and any diverged member need anyway (docs/performance-notes.md, 'A warm command, a faster cold one').
+BATCH_MIN = 8
+
+
+def plan_chunk(pts) -> tuple[list, list]:
+    """What :func:`run_chunk` will run: (rows already final (refused scenarios), [(engine, dt, [(sc, row)])])
+    in order, engine "single" (one by one through simulate; dt None: the scenario's own settings) or
+    "batch".  Sampled-data and dopri5 runs are single with dt None; continuous runs are grouped on their time
+    grid and layout, as run_sweep groups them, and on their law; a group smaller than BATCH_MIN is single
+    with its dt."""
     from ..controllers.registry import get
-    from ..simulation.batch import BatchRun, run_batch
     from ..simulation.stepsize import choose_dt
     from .sweep import _auto_rtol, _fixed_dt, _unstable_dt, batchable, layout
-    rows, runs = [], []
+    done, runs, work = [], [], []
     for p in pts:
         row = {"run_id": p["run_id"], "scenario": p["scenario"], "controller": p["controller"],
                "title": get(p["controller"]).title}
@@ -286,10 +304,10 @@ def run_chunk(pts) -> list[dict]:
         except ScenarioError as exc:
             _nan_metrics(row)
             row.update(diverged=False, t_diverged=math.nan, diverged_signal="", error="; ".join(exc.problems))
-            rows.append(row)
+            done.append(row)
             continue
         if not batchable(sc):             # sampled-data and dopri5 runs: one by one
-            rows.append(_single(sc, row))
+            work.append(("single", None, [(sc, row)]))
         else:
             runs.append((sc, row))
     groups: dict = {}
@@ -300,9 +318,25 @@ def run_chunk(pts) -> list[dict]:
             dt = choose_dt(sc.plant, sc.controller, sc.reference, sc.disturbance, T=s.T, x0=sc.x0,
                            nominal=sc.nominal, rtol=_auto_rtol(sc)).dt
             dt = float(np.floor(dt / 10 ** np.floor(np.log10(dt) - 2)) * 10 ** np.floor(np.log10(dt) - 2))
-        key = (s.T, tuple(sc.disturbance.edges(s.T)), tuple(t for t, _ in sc.plant_changes), dt, layout(sc))
+        # the law too: run_batch runs each law's members in lanes of their own, so the lanes fill per law
+        key = (s.T, tuple(sc.disturbance.edges(s.T)), tuple(t for t, _ in sc.plant_changes), dt, layout(sc),
+               row["controller"])
         groups.setdefault(key, []).append((sc, row))
-    for (T, _, _, dt, _), members in groups.items():
+    for key, members in groups.items():
+        work.append(("batch" if len(members) >= BATCH_MIN else "single", key[3], members))
+    return done, work
+
+
+def run_chunk(pts) -> list[dict]:
+    """Run points; one row each (metrics, divergence, decimated e and u): :func:`plan_chunk`'s groups, a
+    batch call each or their members one by one."""
+    from ..simulation.batch import BatchRun, run_batch
+    rows, work = plan_chunk(pts)
+    for engine, dt, members in work:
+        if engine == "single":
+            rows += [_single(sc, row, dt) for sc, row in members]
+            continue
+        T = members[0][0].model.simulation.T
         bruns = [BatchRun(sc.plant, sc.controller, sc.reference, sc.disturbance, sc.x0,
                           plant_changes=tuple(sc.plant_changes), nominal=sc.nominal) for sc, _ in members]
         try:
@@ -316,7 +350,7 @@ def run_chunk(pts) -> list[dict]:
             continue
         for j, ((sc, row), (_, trow)) in enumerate(zip(members, res.table.iterrows())):
             if bool(trow["diverged"]):
-                rows.append(_single(sc, row))
+                rows.append(_single(sc, row, dt))
                 continue
             n = sc.plant.n
             e, u = res.signals[j, :, :n], res.signals[j, :, n:]
@@ -325,6 +359,56 @@ def run_chunk(pts) -> list[dict]:
             _traces(row, res.t_signals, e, u, n)
             rows.append(row)
     return rows
+
+
+def compile_later_chunks(chunks):
+    """On a cold cache, compile the engines of the later chunks' laws in a helper process on a second core,
+    last chunk first, while this process runs the first chunks (flexjoint._jit.compile_in_background): the
+    two meet in the middle, and each loads what the other compiled.  Only chunks with a law that has never
+    been compiled here (no cache entry of its kernel); nothing on one core, under a helper, or without the JIT.
+    Returns the helper's Popen, or None."""
+    from .._jit import compile_in_background, is_cached
+    from ..controllers.registry import get
+    cold = [c for c in chunks[1:] if not all(is_cached(get(p["controller"]).kernel) for p in c)]
+    if not cold:
+        return None
+    return compile_in_background("flexjoint.studies.compare:compile_beside", payload=cold[::-1])
+
+
+def compile_beside(chunks, T_short: float = 0.02) -> dict:
+    """Run every group of :func:`plan_chunk` of each chunk, in order, for ``T_short`` s only: the engines that
+    run_chunk will use are compiled into the cache (the helper of :func:`compile_later_chunks`; what it
+    computes is thrown away).  A chunk that fails to plan or run is skipped (run_chunk meets and reports the
+    problem).  Returns {"ran": [(engine, law, members)], "failed": [(chunk index, message)]}."""
+    from ..simulation import DivergenceError, simulate
+    from ..simulation.batch import BatchRun, run_batch
+    out = {"ran": [], "failed": []}
+    for i, c in enumerate(chunks):
+        try:
+            _, work = plan_chunk(c)
+            for engine, dt, members in work:
+                T = min(T_short, members[0][0].model.simulation.T)
+                if engine == "single":
+                    for sc, _ in members:
+                        kw = sc.simulate_kwargs()
+                        if dt is not None:
+                            kw.update(dt=dt, record_every=1, rtol=None)
+                        try:
+                            r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **{**kw, "T": T})
+                            run_metrics(r.t, r.e, r.u, T)            # and the league's metric kernels
+                        except DivergenceError:
+                            pass
+                else:
+                    sc = members[0][0]
+                    res = run_batch([BatchRun(sc.plant, sc.controller, sc.reference, sc.disturbance, sc.x0,
+                                              plant_changes=tuple(sc.plant_changes), nominal=sc.nominal)],
+                                    T=T, dt=dt, metrics=sc.metric_settings(), decimate=1, check_dt=False)
+                    n = sc.plant.n
+                    run_metrics(res.t_signals, res.signals[0, :, :n], res.signals[0, :, n:], T)
+                out["ran"].append((engine, members[0][1]["controller"], len(members)))
+        except Exception as exc:    # noqa: BLE001  (a helper: the main process meets and reports any problem)
+            out["failed"].append((i, str(exc).splitlines()[0] if str(exc) else type(exc).__name__))
+    return out
 
 
 def tune_points(pts, *, budget: int, popsize: int, seed: int, weight: float, out: Path, progress=False):
@@ -425,6 +509,7 @@ def _run_points(pts, parts, progress_desc, progress, client, chunk):
                     new += len(rows)
                     bar.update(len(rows))
             else:
+                compile_later_chunks(chunks)
                 for i, c in enumerate(chunks):
                     bar.set_postfix_str(c[0]["controller"])
                     rows = run_chunk(c)
