@@ -134,8 +134,8 @@ class SimResult:
         first, in s; angles in rad, torques in Nm), then one row per recorded sample.
 
         Each value is written as the shortest decimal that reads back to the same float64 (so the file
-        round-trips exactly), by pyarrow's CSV writer: 4.7 times faster than numpy.savetxt on a 30001-row
-        run (docs/performance-notes.md, 'A warm command')."""
+        round-trips exactly), by pyarrow's CSV writer: 4 times faster than numpy.savetxt on the paper's
+        30001-row run (docs/performance-notes.md, 'A warm command, a faster cold one')."""
         import pyarrow as pa
         import pyarrow.csv as pacsv
         cols = self.columns()
@@ -147,8 +147,8 @@ class SimResult:
     def to_npz(self, path) -> None:
         """Write the result to the NumPy file ``path`` (t, x, u, tau_d, q_d, the signals as sig_NAME, the law
         and the settings as strict JSON); :meth:`from_npz` reads it back (and reads the compressed files of
-        earlier versions).  Not compressed: on a 30001-row run deflate saved 18 % of the size and took
-        0.47 s, 40 times the write itself (docs/performance-notes.md, 'A warm command')."""
+        earlier versions).  Not compressed: on the paper's 30001-row run deflate saved 18 % of the size and
+        took 0.43 s, 30 times the write itself (docs/performance-notes.md, 'A warm command, a faster cold one')."""
         extra = {} if self.u_applied is None else {"u_applied": self.u_applied}
         np.savez(path, t=self.t, x=self.x, u=self.u, tau_d=self.tau_d, q_d=self.q_d,
                             settings=_strict_json(self.settings), law=self.law, n_par=self.n_par,
