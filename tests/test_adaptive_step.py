@@ -365,3 +365,31 @@ def test_sweeps_run_the_pair_one_by_one():
     assert batchable(build(packaged_data("paper")))
     assert not batchable(build(set_path(set_path(packaged_data("paper"), "simulation.dt", None),
                                         "simulation.method", "dopri5")))
+
+
+def test_the_pair_meets_one_microradian_with_motor_friction(paper):
+    """Motor friction's smooth Coulomb term (a tanh of theta' / 0.01 rad/s, per joint different) is continuous
+    and steep: the pair at its defaults still meets 1e-6 rad against DOP853 on the same closed loop, for
+    RA-OFTC and RAC (benchmarks/kinks.py gives the 3-s figures)."""
+    for law in ("ra-oftc", "rac"):
+        d = packaged_data("paper")
+        d = {**d, "controller": {"kind": law}, "plant": {**d["plant"], "motor_viscous": [0.05, 0.03],
+                                                          "motor_coulomb": [0.5, 0.3]}}
+        sc = build(d)
+        assert tuple(np.atleast_1d(sc.plant.motor_coulomb)) == (0.5, 0.3)
+        r = _run(sc)
+        bounds, x, fs = closed_loop_segments(sc.plant, sc.controller, sc.reference, PULSE, sc.x0, T)
+        ys = []
+        for seg, rhs in enumerate(fs):
+            sol = solve_ivp(rhs, (bounds[seg], bounds[seg + 1]), x, method="DOP853", rtol=1e-12, atol=1e-12,
+                            dense_output=True)
+            assert sol.success
+            m = (r.t >= bounds[seg]) & ((r.t < bounds[seg + 1]) if seg < len(fs) - 1 else (r.t <= bounds[-1]))
+            ys.append(sol.sol(r.t[m]).T)
+            x = sol.y[:, -1]
+        ref = np.concatenate(ys)
+        assert ref.shape == r.x.shape
+        err = np.max(np.abs(r.q - ref[:, :2]))
+        assert err < 1e-6, (law, err)
+        free = build(packaged_data("paper") | {"controller": {"kind": law}})
+        assert np.max(np.abs(_run(free).q[-1] - r.q[-1])) > 1e-5    # the friction acts: the runs differ

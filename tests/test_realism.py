@@ -160,3 +160,35 @@ def test_output_feedback_study_point_is_seeded():
     c = run_point("ra-oftc", False, 5000.0, 2.0 ** 16, 1e-4, seed=4, T=0.8)
     assert a == b
     assert a["hf_u"] != c["hf_u"]
+
+
+@pytest.mark.parametrize("law", ["ra-oftc", "rac"])
+def test_sampled_realism_loop_meets_one_microradian_at_its_step(law):
+    """The sampled engine's RK4 steps land on every sample instant, where the held torque, the noisy
+    measurement and the torque limit change, so a limit that holds for a share of the samples and motor
+    friction leave its error at its step (1e-4 s) below 1e-6 rad: against the same loop at a sixteenth of the
+    step (the same samples and the same noise draws), compared at the sample instants.  (With quantising
+    encoders the loop is not continuous in the state: benchmarks/kinks.py shows that a 1e-12 rad change of q(0)
+    can move it by tens of counts, so no integrator error is measured there.)"""
+    d = packaged_data("paper")
+    d = set_path(d, "controller", {"kind": law})
+    for k, v in (("plant.motor_viscous", [0.05, 0.03]), ("plant.motor_coulomb", [0.5, 0.3]),
+                 ("simulation.control_rate", 1000.0), ("simulation.T", T), ("sensors.noise_link", 1e-5),
+                 ("sensors.noise_motor", 2e-5)):
+        d = set_path(d, k, v)
+    free = build(d)
+    r0 = simulate(free.plant, free.controller, free.reference, free.disturbance, **free.simulate_kwargs())
+    limit = [float(v) for v in np.quantile(np.abs(r0.u), 0.97, axis=0)]
+    sc = build(set_path(d, "actuators.torque_limit", limit))
+    kw = sc.simulate_kwargs()
+    dt = kw["dt"]
+    assert dt == 1e-4
+    r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **{**kw, "record_every": 10})
+    ref = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **{**kw, "dt": dt / 16,
+                                                                           "record_every": 160})
+    np.testing.assert_allclose(r.t, ref.t, rtol=0, atol=1e-12)
+    held = np.mean((np.abs(r.u) >= np.asarray(limit) * (1 - 1e-12)).any(axis=1))
+    assert 0.01 < held < 0.2, held                      # the limit acts, for a share of the samples
+    assert np.all(np.abs(r.u) <= np.asarray(limit) * (1 + 1e-12))
+    assert np.max(np.abs(r.q - ref.q)) < 1e-6
+    assert np.max(np.abs(r.q - r0.q[::10])) > 1e-5     # and it changes the motion
