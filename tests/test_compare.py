@@ -247,3 +247,19 @@ def test_a_cold_compare_compiles_the_later_laws_beside(monkeypatch):
     after = {k: set(d.overloads) for k, d in _jit.DISPATCHERS.items()}
     assert {k: v - before.get(k, set()) for k, v in after.items() if v - before.get(k, set())} == {}
     assert [r["error"] for r in rows] == ["", "", ""]
+
+
+def test_the_page_is_the_same_drawn_in_one_process_or_two(done, monkeypatch):
+    """compare.html's figures are drawn by a forked worker and this process in turn (two cores); the page is
+    byte for byte the one drawn here alone, and every figure is in it, in order."""
+    from flexjoint.report import compare_html as ch
+    _, r = done
+    kw = dict(T=T, controllers=CTRLS)
+    one = ch.compare_html(r.league, r.overall, r.runs, r.scenarios, processes=1, **kw)
+    forked = []
+    monkeypatch.setattr(ch, "_fork_is_safe", lambda: forked.append(1) or True)   # the test runner's own threads
+    two = ch.compare_html(r.league, r.overall, r.runs, r.scenarios, processes=2, **kw)
+    assert forked, "the two-process path was not taken"
+    assert one == two
+    assert one.count('src="data:image/png;base64,') == len(METRICS) + len(SCENS)
+    assert one.index('alt="bar chart of RMS(e)"') < one.index('alt="traces, paper"') < one.index('alt="traces, encoders"')

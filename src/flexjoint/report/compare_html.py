@@ -60,6 +60,49 @@ def _img(src: str, alt: str) -> str:
     return f'<img src="{src}" alt="{html.escape(alt)}">'
 
 
+class _Figure:
+    """A figure of the page, drawn later (:func:`_draw_all`): ``fn(*args)`` gives its data URL."""
+
+    def __init__(self, fn, args, alt: str):
+        self.fn, self.args, self.alt = fn, args, alt
+
+
+def _draw(fig: "_Figure") -> str:
+    return fig.fn(*fig.args)
+
+
+def _fork_is_safe() -> bool:
+    """The platform forks, and this process runs no thread but this one and tqdm's monitor."""
+    import multiprocessing as mp
+    import threading
+    others = [t for t in threading.enumerate() if t is not threading.current_thread() and t.name != "tqdm_monitor"]
+    return not others and "fork" in mp.get_all_start_methods()
+
+
+def _draw_all(figs, processes: int | None = None) -> list[str]:
+    """The data URLs of ``figs``, in order.  matplotlib draws one figure at a time, and the page's nine to
+    eighteen figures took most of a warm `flexjoint compare` (docs/performance-notes.md, 'A warm command, a
+    faster cold one'), so with two cores a forked worker draws every second figure while this process draws
+    the others.  The PNG bytes are the same either way (tests/test_compare.py).  ``processes``: 1 draws all
+    here; None: 2 where the machine has two cores, the platform forks and this process runs no other thread
+    (a fork copies only the calling thread, so a lock that another thread holds would never be released in
+    the worker) but tqdm's monitor, whose lock the worker never takes."""
+    import multiprocessing as mp
+    import os
+    n = processes if processes is not None else min(2, os.cpu_count() or 1)
+    if n < 2 or len(figs) < 2 or not _fork_is_safe():
+        return [_draw(f) for f in figs]
+    from concurrent.futures import ProcessPoolExecutor
+    out: list = [None] * len(figs)
+    with ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("fork")) as ex:
+        theirs = {i: ex.submit(_draw, figs[i]) for i in range(1, len(figs), 2)}
+        for i in range(0, len(figs), 2):
+            out[i] = _draw(figs[i])
+        for i, fut in theirs.items():
+            out[i] = fut.result()
+    return out
+
+
 def colours(controllers) -> dict:
     from matplotlib.colors import to_hex
     cyc = [to_hex(c) for c in plt.rcParams["axes.prop_cycle"].by_key()["color"]]
@@ -209,9 +252,11 @@ def T_of(runs) -> float:
 
 
 def compare_html(league, overall, runs, scenarios, *, T: float, wall_s: float | None = None,
-                 new_runs: int | None = None, controllers=None, tuned=None, tuning=None) -> str:
+                 new_runs: int | None = None, controllers=None, tuned=None, tuning=None,
+                 processes: int | None = None) -> str:
     """The page; ``controllers`` gives the order of the rows and colours (default: as in ``overall``).
-    ``tuned``: (runs, league, overall) after tuning: the page then shows both, the design rule's gains first."""
+    ``tuned``: (runs, league, overall) after tuning: the page then shows both, the design rule's gains first.
+    ``processes``: how many processes draw the figures (:func:`_draw_all`)."""
     controllers = list(controllers) if controllers is not None else list(overall["controller"])
     col = colours(controllers)
     titles = dict(zip(overall["controller"], overall["title"]))
@@ -243,6 +288,9 @@ def compare_html(league, overall, runs, scenarios, *, T: float, wall_s: float | 
         out += _part(tleague, toverall, truns, scenarios, T, controllers, col, titles, sw, "tuned-")
     out.append('<p class="note">Written by flexjoint compare. Every figure is embedded in this file.</p>')
     out.append("</body></html>")
+    figs = [x for x in out if isinstance(x, _Figure)]
+    urls = iter(_draw_all(figs, processes))
+    out = [_img(next(urls), x.alt) if isinstance(x, _Figure) else x for x in out]
     return "\n".join(out) + "\n"
 
 
@@ -288,7 +336,7 @@ def _part(league, overall, runs, scenarios, T, controllers, col, titles, sw, pre
 
     out += [f'<{h} id="{pre}bars">One bar chart per metric</{h}>', '<div class="grid">']
     for m, lab, unit in METRICS:
-        out.append(_img(bar_chart(league, scenarios, m, lab, unit, col, titles), f"bar chart of {lab}"))
+        out.append(_Figure(bar_chart, (league, scenarios, m, lab, unit, col, titles), f"bar chart of {lab}"))
     out.append("</div>")
     t0 = min(T_TRANSIENT, T / 2)
     out.append(f'<p class="note">RMS(e): eq. (71), sqrt(&int; |e|&sup2; dt / T) over the whole run. '
@@ -321,5 +369,5 @@ def _part(league, overall, runs, scenarios, T, controllers, col, titles, sw, pre
             "the time of each trace's largest value (on the edge when it is off scale).</p>"]
     for s in scenarios:
         out += [f"<{hh}>{_e(s.name)}: {_e(s.title)}</{hh}>",
-                _img(trace_figure(runs, s, controllers, col, titles, events_of(s, T)), f"traces, {s.name}")]
+                _Figure(trace_figure, (runs, s, controllers, col, titles, events_of(s, T)), f"traces, {s.name}")]
     return out
