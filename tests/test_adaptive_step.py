@@ -50,7 +50,13 @@ def _run(sc, dist=PULSE, **kw):
 @pytest.fixture(scope="module")
 def dop853(paper):
     """The DOP853 reference (rtol = atol = 1e-12) of the paper loop under PULSE: a function of t -> state."""
-    bounds, x, fs = closed_loop_segments(paper.plant, paper.controller, paper.reference, PULSE, paper.x0, T)
+    return dop853_reference(paper)
+
+
+def dop853_reference(sc, dist=PULSE):
+    """The DOP853 reference (rtol = atol = 1e-12) of scenario ``sc``'s loop under ``dist`` over [0, T],
+    piecewise over the disturbance's edges: a function of t -> state."""
+    bounds, x, fs = closed_loop_segments(sc.plant, sc.controller, sc.reference, dist, sc.x0, T)
     pieces = []
     for seg, rhs in enumerate(fs):
         sol = solve_ivp(rhs, (bounds[seg], bounds[seg + 1]), x, method="DOP853", rtol=1e-12, atol=1e-12,
@@ -378,16 +384,7 @@ def test_the_pair_meets_one_microradian_with_motor_friction(paper):
         sc = build(d)
         assert tuple(np.atleast_1d(sc.plant.motor_coulomb)) == (0.5, 0.3)
         r = _run(sc)
-        bounds, x, fs = closed_loop_segments(sc.plant, sc.controller, sc.reference, PULSE, sc.x0, T)
-        ys = []
-        for seg, rhs in enumerate(fs):
-            sol = solve_ivp(rhs, (bounds[seg], bounds[seg + 1]), x, method="DOP853", rtol=1e-12, atol=1e-12,
-                            dense_output=True)
-            assert sol.success
-            m = (r.t >= bounds[seg]) & ((r.t < bounds[seg + 1]) if seg < len(fs) - 1 else (r.t <= bounds[-1]))
-            ys.append(sol.sol(r.t[m]).T)
-            x = sol.y[:, -1]
-        ref = np.concatenate(ys)
+        ref = dop853_reference(sc)(r.t)
         assert ref.shape == r.x.shape
         err = np.max(np.abs(r.q - ref[:, :2]))
         assert err < 1e-6, (law, err)
