@@ -151,8 +151,8 @@ class SimResult:
         took 0.43 s, 30 times the write itself (docs/performance-notes.md, 'A warm command, a faster cold one')."""
         extra = {} if self.u_applied is None else {"u_applied": self.u_applied}
         np.savez(path, t=self.t, x=self.x, u=self.u, tau_d=self.tau_d, q_d=self.q_d,
-                            settings=_strict_json(self.settings), law=self.law, n_par=self.n_par,
-                            **extra, **{f"sig_{k}": v for k, v in self.signals.items()})
+                 settings=_strict_json(self.settings), law=self.law, n_par=self.n_par,
+                 **extra, **{f"sig_{k}": v for k, v in self.signals.items()})
 
     def __repr__(self) -> str:
         rows = len(self.t)

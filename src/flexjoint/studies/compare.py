@@ -244,13 +244,13 @@ def _nan_metrics(row):
     row.update({m: math.nan for m, _, _ in METRICS})
 
 
-def _single(sc, row, dt=None):
+def _single(sc, row, dt=None, T=None):
     """One run through simulate (sampled-data runs, the members of a small group, and a batch member that
     diverged: its partial trace).  ``dt``: the group's step (continuous runs), recorded at every step as the
-    batch records them."""
+    batch records them.  ``T``: a shorter run than the scenario's (:func:`compile_beside`)."""
     from ..simulation import DivergenceError, simulate
-    T = sc.model.simulation.T
-    kw = sc.simulate_kwargs()
+    T = sc.model.simulation.T if T is None else T
+    kw = dict(sc.simulate_kwargs(), T=T)
     if dt is not None:
         kw.update(dt=dt, record_every=1, rtol=None)
     try:
@@ -288,8 +288,7 @@ def plan_chunk(pts) -> tuple[list, list]:
     grid and layout, as run_sweep groups them, and on their law; a group smaller than BATCH_MIN is single
     with its dt."""
     from ..controllers.registry import get
-    from ..simulation.stepsize import choose_dt
-    from .sweep import _auto_rtol, _fixed_dt, _unstable_dt, batchable, layout
+    from .sweep import _fixed_dt, _unstable_dt, batchable, group_dt, layout
     done, runs, work = [], [], []
     for p in pts:
         row = {"run_id": p["run_id"], "scenario": p["scenario"], "controller": p["controller"],
@@ -313,11 +312,7 @@ def plan_chunk(pts) -> tuple[list, list]:
     groups: dict = {}
     for sc, row in runs:
         s = sc.model.simulation
-        dt = _fixed_dt(sc, None)
-        if dt is None:     # as run_sweep: the run's own step, rounded down to 3 significant digits
-            dt = choose_dt(sc.plant, sc.controller, sc.reference, sc.disturbance, T=s.T, x0=sc.x0,
-                           nominal=sc.nominal, rtol=_auto_rtol(sc)).dt
-            dt = float(np.floor(dt / 10 ** np.floor(np.log10(dt) - 2)) * 10 ** np.floor(np.log10(dt) - 2))
+        dt = group_dt(sc)                 # as run_sweep's groups
         # the law too: run_batch runs each law's members in lanes of their own, so the lanes fill per law
         key = (s.T, tuple(sc.disturbance.edges(s.T)), tuple(t for t, _ in sc.plant_changes), dt, layout(sc),
                row["controller"])
@@ -330,34 +325,40 @@ def plan_chunk(pts) -> tuple[list, list]:
 def run_chunk(pts) -> list[dict]:
     """Run points; one row each (metrics, divergence, decimated e and u): :func:`plan_chunk`'s groups, a
     batch call each or their members one by one."""
-    from ..simulation.batch import BatchRun, run_batch
     rows, work = plan_chunk(pts)
-    for engine, dt, members in work:
-        if engine == "single":
-            rows += [_single(sc, row, dt) for sc, row in members]
-            continue
-        T = members[0][0].model.simulation.T
-        bruns = [BatchRun(sc.plant, sc.controller, sc.reference, sc.disturbance, sc.x0,
-                          plant_changes=tuple(sc.plant_changes), nominal=sc.nominal) for sc, _ in members]
-        try:
-            res = run_batch(bruns, T=T, dt=dt, metrics=members[0][0].metric_settings(), decimate=1,
-                            check_dt=False)
-        except ValueError as exc:
-            for sc, row in members:
-                _nan_metrics(row)
-                row.update(diverged=False, t_diverged=math.nan, diverged_signal="", error=str(exc).splitlines()[0])
-                rows.append(row)
-            continue
-        for j, ((sc, row), (_, trow)) in enumerate(zip(members, res.table.iterrows())):
-            if bool(trow["diverged"]):
-                rows.append(_single(sc, row, dt))
-                continue
-            n = sc.plant.n
-            e, u = res.signals[j, :, :n], res.signals[j, :, n:]
-            row.update(run_metrics(res.t_signals, e, u, T))
-            row.update(diverged=False, t_diverged=math.nan, diverged_signal="", error="", dt=dt)
-            _traces(row, res.t_signals, e, u, n)
+    for group in work:
+        rows += _run_group(*group)
+    return rows
+
+
+def _run_group(engine, dt, members, T=None) -> list[dict]:
+    """The rows of one of :func:`plan_chunk`'s groups.  ``T``: a shorter run than the scenarios'
+    (:func:`compile_beside`)."""
+    from ..simulation.batch import BatchRun, run_batch
+    if engine == "single":
+        return [_single(sc, row, dt, T) for sc, row in members]
+    rows = []
+    T = members[0][0].model.simulation.T if T is None else T
+    bruns = [BatchRun(sc.plant, sc.controller, sc.reference, sc.disturbance, sc.x0,
+                      plant_changes=tuple(sc.plant_changes), nominal=sc.nominal) for sc, _ in members]
+    try:
+        res = run_batch(bruns, T=T, dt=dt, metrics=members[0][0].metric_settings(), decimate=1, check_dt=False)
+    except ValueError as exc:
+        for sc, row in members:
+            _nan_metrics(row)
+            row.update(diverged=False, t_diverged=math.nan, diverged_signal="", error=str(exc).splitlines()[0])
             rows.append(row)
+        return rows
+    for j, ((sc, row), (_, trow)) in enumerate(zip(members, res.table.iterrows())):
+        if bool(trow["diverged"]):
+            rows.append(_single(sc, row, dt, T))
+            continue
+        n = sc.plant.n
+        e, u = res.signals[j, :, :n], res.signals[j, :, n:]
+        row.update(run_metrics(res.t_signals, e, u, T))
+        row.update(diverged=False, t_diverged=math.nan, diverged_signal="", error="", dt=dt)
+        _traces(row, res.t_signals, e, u, n)
+        rows.append(row)
     return rows
 
 
@@ -376,35 +377,17 @@ def compile_later_chunks(chunks):
 
 
 def compile_beside(chunks, T_short: float = 0.02) -> dict:
-    """Run every group of :func:`plan_chunk` of each chunk, in order, for ``T_short`` s only: the engines that
-    run_chunk will use are compiled into the cache (the helper of :func:`compile_later_chunks`; what it
-    computes is thrown away).  A chunk that fails to plan or run is skipped (run_chunk meets and reports the
-    problem).  Returns {"ran": [(engine, law, members)], "failed": [(chunk index, message)]}."""
-    from ..simulation import DivergenceError, simulate
-    from ..simulation.batch import BatchRun, run_batch
+    """Run every group of :func:`plan_chunk` of each chunk, in order, for ``T_short`` s only, as run_chunk
+    runs it (:func:`_run_group`): the engines and metric kernels that run_chunk will use are compiled into
+    the cache (the helper of :func:`compile_later_chunks`; what it computes is thrown away).  A chunk that
+    fails to plan or run is skipped (run_chunk meets and reports the problem).  Returns
+    {"ran": [(engine, law, members)], "failed": [(chunk index, message)]}."""
     out = {"ran": [], "failed": []}
     for i, c in enumerate(chunks):
         try:
             _, work = plan_chunk(c)
             for engine, dt, members in work:
-                T = min(T_short, members[0][0].model.simulation.T)
-                if engine == "single":
-                    for sc, _ in members:
-                        kw = sc.simulate_kwargs()
-                        if dt is not None:
-                            kw.update(dt=dt, record_every=1, rtol=None)
-                        try:
-                            r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **{**kw, "T": T})
-                            run_metrics(r.t, r.e, r.u, T)            # and the league's metric kernels
-                        except DivergenceError:
-                            pass
-                else:
-                    sc = members[0][0]
-                    res = run_batch([BatchRun(sc.plant, sc.controller, sc.reference, sc.disturbance, sc.x0,
-                                              plant_changes=tuple(sc.plant_changes), nominal=sc.nominal)],
-                                    T=T, dt=dt, metrics=sc.metric_settings(), decimate=1, check_dt=False)
-                    n = sc.plant.n
-                    run_metrics(res.t_signals, res.signals[0, :, :n], res.signals[0, :, n:], T)
+                _run_group(engine, dt, members, T=min(T_short, members[0][0].model.simulation.T))
                 out["ran"].append((engine, members[0][1]["controller"], len(members)))
         except Exception as exc:    # noqa: BLE001  (a helper: the main process meets and reports any problem)
             out["failed"].append((i, str(exc).splitlines()[0] if str(exc) else type(exc).__name__))

@@ -324,7 +324,6 @@ def validate(spec: SweepSpec, dt: float | None = None, limit: int = 400) -> int:
 def _run_chunk(points, base_dir, dt_override=None):
     """Run points that share a grid; returns a list of row dicts.  Importable by dask workers."""
     from ..simulation.batch import BatchRun, run_batch
-    from ..simulation.stepsize import choose_dt
     rows, runs = [], []
     for p in points:
         row = {"run_id": p["run_id"], **{f"param:{k}": (v if isinstance(v, (int, float, str, bool)) else
@@ -348,11 +347,7 @@ def _run_chunk(points, base_dir, dt_override=None):
         rows.append(_single_row(sc, row))
     for sc, row in runs:
         s = sc.model.simulation
-        dt = _fixed_dt(sc, dt_override)
-        if dt is None:   # the run's own automatic step, rounded down to 3 significant digits so that twins share a call
-            dt = choose_dt(sc.plant, sc.controller, sc.reference, sc.disturbance, T=s.T, x0=sc.x0,
-                           nominal=sc.nominal, rtol=_auto_rtol(sc)).dt
-            dt = float(np.floor(dt / 10 ** np.floor(np.log10(dt) - 2)) * 10 ** np.floor(np.log10(dt) - 2))
+        dt = group_dt(sc, dt_override)
         key = (s.T, tuple(sc.disturbance.edges(s.T)), tuple(t for t, _ in sc.plant_changes),
                sc.model.metrics.model_dump_json(), dt, layout(sc))
         groups.setdefault(key, []).append((sc, row))
@@ -381,6 +376,19 @@ def layout(sc) -> tuple:
     rig = sc.plant.rigid
     return (int(rig.kind), int(rig.n), int(rig.n_par), len(rig.mc), int(sc.reference.kernel().size),
             int(np.concatenate(sc.disturbance.sine_arrays()).size))
+
+
+def group_dt(sc, dt_override=None) -> float:
+    """The step of a continuous run in a batch group: the fixed one (:func:`_fixed_dt`), else the run's own
+    automatic step rounded down to 3 significant digits, so that twins share a call."""
+    from ..simulation.stepsize import choose_dt
+    dt = _fixed_dt(sc, dt_override)
+    if dt is None:
+        s = sc.model.simulation
+        dt = choose_dt(sc.plant, sc.controller, sc.reference, sc.disturbance, T=s.T, x0=sc.x0,
+                       nominal=sc.nominal, rtol=_auto_rtol(sc)).dt
+        dt = float(np.floor(dt / 10 ** np.floor(np.log10(dt) - 2)) * 10 ** np.floor(np.log10(dt) - 2))
+    return dt
 
 
 def batchable(sc) -> bool:
