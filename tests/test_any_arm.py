@@ -178,6 +178,40 @@ def test_every_law_tracks_every_arm_from_its_defaults(arm4):
     assert max(worst.values()) > 1e-5                                              # not a motionless arm
 
 
+def test_the_adaptive_laws_start_off_the_reference(arm4):
+    """(DR4a): RA-OFTC and RAC at their defaults, 0.03 rad below the reference on every joint at t = 0 (inside
+    the URDF effort limits), track the two-link, the 3-link and the hand-written arm: bounded, and within 1 % of
+    the amplitude after the start transient.  With Gamma sized on the reference alone, every one of these runs
+    but RA-OFTC on the two-link diverged within 60 ms: the start error drove P_hat by its own size until
+    M_hat + J was singular (measured: NaN at 14-46 ms on the n-DOF arms, blow-up at 60 ms on the two-link).
+    From rest on the reference the rule is (DR4) unchanged, and (DR4a) is continuous in the start error."""
+    arms = {"two-link": ("two-link", None, None), "three-link": ("three-link", None, None),
+            "arm4": (str(arm4), ARM4_J, ARM4_K)}
+    for arm, (robot, J, K) in arms.items():
+        for law in ("ra-oftc", "rac"):
+            d = task_data(robot, controller=law, J=J, K=K, name=arm, T=1.5)
+            on = build(d)
+            n = on.plant.n
+            d["initial"]["q"] = [q - 0.03 for q in d["initial"]["q"]]
+            sc = build(d)
+            assert np.allclose(sc.reference(0.0)[0] - sc.x0[:n], 0.03)              # off the reference
+            r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs())
+            late = np.abs(r.e[r.t > 1.0]).max()
+            assert np.abs(r.e).max() >= 0.03 - 1e-12 and late < RMS_SHARE * AMPLITUDE, (arm, law, late)
+            # the rule: adaptation slower than on the reference, on the parameters the start error excites
+            g_on, g_off = np.asarray(on.controller.Gamma), np.asarray(sc.controller.Gamma)
+            assert np.all(g_off >= g_on * (1 - 1e-12)) and g_off.max() > 10 * g_on.max(), (arm, law)
+        x_on = on.x0
+        dp = design_point(on.plant, x_on[:n], reference=on.reference, T=1.5, x0=x_on)
+        # on the reference up to rounding (q_d(0) = mid + A sin(pi / 2)): nothing beside (DR4)'s mean
+        assert dp.start_excitation.max() < 1e-20 * dp.excitation.max()
+        np.testing.assert_array_equal(dp.excitation, np.maximum(dp.excitation, 1e3 * dp.start_excitation))
+        x_tiny = x_on.copy()
+        x_tiny[:n] -= 1e-9
+        tiny = design_point(on.plant, x_tiny[:n], reference=on.reference, T=1.5, x0=x_tiny).start_excitation
+        assert 0.0 < tiny.max() < 1e-12 * dp.excitation.max()                          # continuous at 0
+
+
 def test_flexjoint_run_with_only_the_law_named(arm4, tmp_path, capsys):
     """`flexjoint run TASK --set 'controller={kind="..."}'`: the law's own defaults, no gain set, on the
     hand-written arm from a scenario file with a relative URDF path."""

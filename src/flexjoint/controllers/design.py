@@ -43,6 +43,10 @@ PROBE_OMEGA = math.pi
 #: stretch of reference they cover (s)
 SAMPLES = 48
 HORIZON = 4.0
+#: the start transient of (DR4a): sampled at START_SAMPLES times over [0, START_SPAN / omega_s] (its peak is
+#: near 1 / omega_s; exp(-6) of the start error is left at the end)
+START_SPAN = 6.0
+START_SAMPLES = 61
 #: the fraction of a URDF effort limit that the predicted torque may use: the rest is for the feedback
 EFFORT_SHARE = 0.9
 #: omega_s / the reference's highest frequency below which the rules' tracking falls short of 1 % of the
@@ -128,8 +132,9 @@ class DesignPoint:
 
     @cached_property
     def excitation(self) -> np.ndarray:
-        """y_j^2 = mean over the motion of Y_j^T (M + J)^-1 Y_j, Y the regressor of (31) at q = q_d,
-        q' = q_r' = q_d', alpha = q_d'': how strongly the motion excites parameter j (DR4)."""
+        """y_j^2 = max(mean over the motion of Y_j^T (M + J)^-1 Y_j, Y the regressor of (31) at q = q_d,
+        q' = q_r' = q_d', alpha = q_d''; the start transient's peak, :attr:`start_excitation`): how strongly
+        the motion excites parameter j (DR4)."""
         rig = self.plant.rigid
         ts, ref = self.motion
         acc = np.zeros(rig.n_par)
@@ -138,7 +143,38 @@ class DesignPoint:
             Y = rig.Y(q, qd, qd, qdd)
             A = np.linalg.inv(rig.M(q) + np.diag(self.J))
             acc += np.einsum("ij,ik,kj->j", Y, A, Y)
-        return acc / len(ts)
+        return np.maximum(acc / len(ts), self.start_excitation)
+
+    @cached_property
+    def start_excitation(self) -> np.ndarray:
+        """The start error's own excitation of parameter j, at its peak (DR4a): max over the transient of
+        dY_j^T (M + J)^-1 dY_j, dY = Y(q, q', q_r', q_r'') - Y(q_d, q_d', q_d', q_d''), along the slow loop's
+        answer to the start error e0 = q_d(0) - q(0), e0' = q_d'(0) - q'(0) with Lambda = omega_s and s
+        decaying at omega_s (DR7): e(t) = (e0 + s0 t) exp(-omega_s t), s0 = e0' + omega_s e0, q = q_d - e,
+        q_r' = q_d' + Lambda e, q_r'' = q_d'' + Lambda e' (lambda_c s is left out: at most lambda_c / omega_s
+        of Lambda e').  Zero from rest on the reference, and continuous in e0: without it an adaptation gain
+        sized on the reference alone moved P_hat by its own size within 4 ms of a 0.2 rad start error on
+        a UR3, until M_hat + J was singular (docs/controllers.md, 'Design rules')."""
+        rig = self.plant.rigid
+        if self.x0 is None or self.reference is None:
+            return np.zeros(rig.n_par)
+        n, w = self.n, self.omega_s
+        q_d0, qd_d0, _ = (np.asarray(v, float) for v in self.reference(0.0))
+        e0 = q_d0 - self.x0[:n]
+        de0 = qd_d0 - self.x0[2 * n:3 * n]
+        if not (np.any(e0) or np.any(de0)):
+            return np.zeros(rig.n_par)
+        s0 = de0 + w * e0
+        peak = np.zeros(rig.n_par)
+        for t in np.linspace(0.0, START_SPAN / w, START_SAMPLES):
+            E = math.exp(-w * t)
+            e = (e0 + s0 * t) * E
+            de = (s0 - w * e0 - w * s0 * t) * E
+            q_d, qd_d, qdd_d = (np.asarray(v, float) for v in self.reference(float(t)))
+            dY = rig.Y(q_d - e, qd_d - de, qd_d + w * e, qdd_d + w * de) - rig.Y(q_d, qd_d, qd_d, qdd_d)
+            A = np.linalg.inv(rig.M(q_d - e) + np.diag(self.J))
+            peak = np.maximum(peak, np.einsum("ij,ik,kj->j", dY, A, dY))
+        return peak
 
     def feedforward(self) -> np.ndarray:
         """max over the motion of |(M(q_d) + J) q_d'' + C(q_d, q_d') q_d' + G(q_d)|, per joint: the torque

@@ -28,6 +28,7 @@ import numpy as np
 
 from .._jit import py
 from .._layout import work_layout
+from ..controllers.registry import law_of
 from .engine import initial_controller_state, rhs_evaluator
 
 
@@ -78,10 +79,13 @@ def closed_loop_jacobian(plant, controller, reference, disturbance=None, x0=None
     dist = disturbance or Disturbance(n=n)
     _, levels, dp = dist.kernel(max(t, 1e-9) * 2 + 1.0)
     xp0 = plant.rest_state(np.zeros(n)) if x0 is None else np.asarray(x0, float)
-    x = np.concatenate([xp0, initial_controller_state(pp, lp, rp, xp0, t)])
     wl = py(work_layout)(int(pp[0]), n, int(lp[4]), int(lp[5]))
     w = np.zeros(wl.size)
-    return central_jacobian(rhs_evaluator(pp, lp, rp, levels, dp, 0, w, wl, x.size), t, x), x
+    # the engine first: compiling it compiles the law's kernel that the reset calls (on a cold cache the other
+    # order compiled the law twice over: 16.3 s against 11.7 s for RA-OFTC, docs/performance-notes.md)
+    rhs = rhs_evaluator(pp, lp, rp, levels, dp, 0, w, wl, xp0.size + law_of(lp).state_size(n, int(lp[4])))
+    x = np.concatenate([xp0, initial_controller_state(pp, lp, rp, xp0, t)])
+    return central_jacobian(rhs, t, x), x
 
 
 def central_jacobian(rhs, t: float, x) -> np.ndarray:
