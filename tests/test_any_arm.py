@@ -179,11 +179,12 @@ def test_every_law_tracks_every_arm_from_its_defaults(arm4):
 
 
 def test_the_adaptive_laws_start_off_the_reference(arm4):
-    """(DR4a): RA-OFTC and RAC at their defaults, 0.03 rad below the reference on every joint at t = 0 (inside
+    """(DR4a): RA-OFTC and RAC at their defaults, 0.02 rad below the reference on every joint at t = 0 (inside
     the URDF effort limits), track the two-link, the 3-link and the hand-written arm: bounded, and within 1 % of
-    the amplitude after the start transient.  With Gamma sized on the reference alone, every one of these runs
-    but RA-OFTC on the two-link diverged within 60 ms: the start error drove P_hat by its own size until
-    M_hat + J was singular (measured: NaN at 14-46 ms on the n-DOF arms, blow-up at 60 ms on the two-link).
+    the amplitude after the start transient.  With Gamma sized on the reference alone they diverge or miss the
+    bar: the start error drove P_hat by its own size until M_hat + J was singular (measured from 0.03 rad: NaN
+    at 14-46 ms on the n-DOF arms, RAC's blow-up at 60 ms on the two-link; from 0.02 rad RA-OFTC on the two-link
+    is still 2.4e-3 rad off after 1 s).  0.03 rad is where (DR6a) refuses RA-OFTC on the 4-DOF arm.
     From rest on the reference the rule is (DR4) unchanged, and (DR4a) is continuous in the start error."""
     arms = {"two-link": ("two-link", None, None), "three-link": ("three-link", None, None),
             "arm4": (str(arm4), ARM4_J, ARM4_K)}
@@ -192,15 +193,15 @@ def test_the_adaptive_laws_start_off_the_reference(arm4):
             d = task_data(robot, controller=law, J=J, K=K, name=arm, T=1.5)
             on = build(d)
             n = on.plant.n
-            d["initial"]["q"] = [q - 0.03 for q in d["initial"]["q"]]
+            d["initial"]["q"] = [q - 0.02 for q in d["initial"]["q"]]
             sc = build(d)
-            assert np.allclose(sc.reference(0.0)[0] - sc.x0[:n], 0.03)              # off the reference
+            assert np.allclose(sc.reference(0.0)[0] - sc.x0[:n], 0.02)              # off the reference
             r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs())
             late = np.abs(r.e[r.t > 1.0]).max()
-            assert np.abs(r.e).max() >= 0.03 - 1e-12 and late < RMS_SHARE * AMPLITUDE, (arm, law, late)
+            assert np.abs(r.e).max() >= 0.02 - 1e-12 and late < RMS_SHARE * AMPLITUDE, (arm, law, late)
             # the rule: adaptation slower than on the reference, on the parameters the start error excites
             g_on, g_off = np.asarray(on.controller.Gamma), np.asarray(sc.controller.Gamma)
-            assert np.all(g_off >= g_on * (1 - 1e-12)) and g_off.max() > 10 * g_on.max(), (arm, law)
+            assert np.all(g_off >= g_on * (1 - 1e-12)) and np.max(g_off / g_on) > 10, (arm, law)
         x_on = on.x0
         dp = design_point(on.plant, x_on[:n], reference=on.reference, T=1.5, x0=x_on)
         # on the reference up to rounding (q_d(0) = mid + A sin(pi / 2)): nothing beside (DR4)'s mean
@@ -210,6 +211,36 @@ def test_the_adaptive_laws_start_off_the_reference(arm4):
         x_tiny[:n] -= 1e-9
         tiny = design_point(on.plant, x_tiny[:n], reference=on.reference, T=1.5, x0=x_tiny).start_excitation
         assert 0.0 < tiny.max() < 1e-12 * dp.excitation.max()                          # continuous at 0
+
+
+def test_off_the_reference_every_law_stays_inside_the_effort_limits_or_is_refused(arm4):
+    """The rules' effort check at a start off the reference: each law at its defaults, 0.03 and 0.05 rad below
+    the task on every joint or on the wrist alone of the hand-written arm (effort limits 120, 120, 60, 15 Nm),
+    either is refused in one line naming the joint or runs with every |u| inside its joint's limit.  PD+G's answer to the start error is
+    its motor PD, |K_P e(0) + K_D e'(0)| (DR14a): with the slow loop's estimate on M's diagonal (the rule before)
+    it passed the check at 0.05 rad on every joint and applied 1.23 and 1.33 times the shoulder's and the
+    wrist's limits; on the wrist alone it still would (20 Nm at 15).  The adaptive laws' own answer is (DR6a)'s:
+    with the rule before, RA-OFTC applied 150.5 Nm at the yaw joint (120 Nm) from 0.05 rad."""
+    refused = {}
+    offsets = {"0.03 all": [0.03] * 4, "0.05 all": [0.05] * 4, "0.05 wrist": [0, 0, 0, 0.05],
+               "0.03 wrist": [0, 0, 0, 0.03]}
+    for what, off in offsets.items():
+        for law in LAWS:
+            d = task_data(str(arm4), controller=law, J=ARM4_J, K=ARM4_K, name="arm4", T=1.0)
+            d["initial"]["q"] = [q - o for q, o in zip(d["initial"]["q"], off)]
+            try:
+                sc = build(d)
+            except ScenarioError as exc:
+                msg = str(exc)
+                assert "\n" not in msg and "URDF effort limit" in msg and "joint '" in msg, msg
+                refused[(what, law)] = msg
+                continue
+            r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs())
+            lim = np.asarray(sc.arm.effort_limit)
+            assert np.all(np.abs(r.u).max(axis=0) <= lim), (what, law, np.abs(r.u).max(axis=0), lim)
+    # the wrist (K_P = 400 Nm/rad, 15 Nm): PD+G's motor PD answers 0.05 rad with 20 Nm, the slow loop's (DR6) 2
+    assert "joint 'wrist'" in refused[("0.05 wrist", "pd-gravity")]
+    assert ("0.03 wrist", "pd-gravity") not in refused and ("0.03 all", "pd-gravity") not in refused
 
 
 def test_flexjoint_run_with_only_the_law_named(arm4, tmp_path, capsys):

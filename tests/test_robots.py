@@ -69,7 +69,10 @@ def test_urdf_closed_loop_is_the_closed_form(urdf_plants, name, kw):
     paper's scenario (1 s: the pulse at 1 s excluded to keep it short).  The adaptive laws run with their
     adaptation held: their parameter vectors differ (5 closed-form parameters against 6 base ones, see
     test_urdf_table1_with_adaptation), everything else of (23)-(41) and (66)-(69) is compared here."""
-    spec = CONTROLLERS[name](**kw)
+    from flexjoint.controllers.design import resolve
+    # the rule's gains resolved once, on the closed form, as simulate would: the URDF's 1000 Nm effort limits
+    # refuse the rules' start from this scenario's start error (RA-OFTC applies 2385 Nm at joint 1 here)
+    spec = resolve(CONTROLLERS[name](**kw), CLOSED, x0=CLOSED.rest_state(np.zeros(2)), reference=REF, T=1.0)
     a = simulate(CLOSED, spec, REF, DIST, T=1.0, dt=1e-4)
     b = simulate(urdf_plants[True], spec, REF, DIST, T=1.0, dt=1e-4)
     assert np.abs(a.x[:, :8] - b.x[:, :8]).max() < 1e-10

@@ -189,17 +189,21 @@ class DesignPoint:
             peak = np.maximum(peak, np.abs(tau))
         return peak
 
-    def start_torque(self) -> np.ndarray:
-        """The slow loop's answer to the start error, (M_ii + J_i) (2 omega_s |e_i'(0)| + omega_s^2 |e_i(0)|),
-        per joint (DR6): zero from rest on the reference."""
+    def start_error(self) -> tuple[np.ndarray, np.ndarray]:
+        """(e(0), e'(0)) = (q_d(0) - q(0), q_d'(0) - q'(0)) per joint, with their signs; zero without x0 or a
+        reference."""
         if self.x0 is None or self.reference is None:
-            return np.zeros(self.n)
+            return np.zeros(self.n), np.zeros(self.n)
         n = self.n
         q, qd, _ = (np.asarray(v, float) for v in self.reference(0.0))
-        e = np.abs(q - self.x0[:n])
-        de = np.abs(qd - self.x0[2 * n:3 * n])
+        return q - self.x0[:n], qd - self.x0[2 * n:3 * n]
+
+    def start_torque(self) -> np.ndarray:
+        """The slow loop's answer to the start error, |(M(q0) + J) (omega_s^2 e(0) + 2 omega_s e'(0))| per joint
+        (DR6): every joint's error acts on joint i through M's row i.  Zero from rest on the reference."""
+        e, de = self.start_error()
         w = self.omega_s
-        return (self.m + self.J) * (2.0 * w * de + w * w * e)
+        return np.abs((self.M + np.diag(self.J)) @ (w * w * e + 2.0 * w * de))
 
 
 def design_point(plant, q0=None, reference=None, T=None, x0=None, control_rate=None) -> DesignPoint:
@@ -225,18 +229,20 @@ def _effort_limits(plant):
     return np.where(np.isfinite(lim) & (lim > 0), lim, np.inf), tuple(arm.joint_names)
 
 
-def check_effort(title: str, d: DesignPoint) -> None:
+def check_effort(title: str, d: DesignPoint, start=None) -> None:
     """ValueError (one line) when the torque a rule must deliver exceeds EFFORT_SHARE of a URDF effort limit:
-    the feedforward along the reference (DR5), at the start plus the answer to the start error (DR6)."""
+    the feedforward along the reference (DR5), at the start plus the answer to the start error: ``start``, the
+    law's own (Law.start_torque), else the slow loop's (DR6)."""
     lim, names = _effort_limits(d.plant)
     if lim is None or not np.any(np.isfinite(lim)) or d.reference is None:
         return
     ff = d.feedforward()
-    need = np.maximum(ff, ff + d.start_torque())
+    start = d.start_torque() if start is None else start
+    need = np.maximum(ff, ff + start)
     over = need > EFFORT_SHARE * lim
     if np.any(over):
         i = int(np.argmax(np.where(over, need / lim, -np.inf)))
-        what = ("the reference and the start error need" if d.start_torque()[i] > 0.05 * need[i]
+        what = ("the reference and the start error need" if start[i] > 0.05 * need[i]
                 else "the reference needs")
         raise ValueError(f"controller: {title}'s design rule cannot stay inside joint {names[i]!r}'s URDF effort "
                          f"limit: {what} {need[i]:.4g} Nm there (rigid inverse dynamics on M + J), over "
@@ -282,9 +288,10 @@ def resolve(spec, plant, q0=None, reference=None, T=None, x0=None, control_rate=
         return spec
     d = design_point(plant, q0, reference, T, x0, control_rate)
     gains = law.design(spec, d)
-    check_effort(law.title, d)
+    out = replace(spec, **{k: _plain(v) for k, v in gains.items() if k in missing})
+    check_effort(law.title, d, None if law.start_torque is None else np.asarray(law.start_torque(out, d), float))
     check_tracking(law.title, d)
-    return replace(spec, **{k: _plain(v) for k, v in gains.items() if k in missing})
+    return out
 
 
 def _plain(v):

@@ -219,11 +219,22 @@ def design(spec, d) -> dict:
                 ref_filter=float(d.filter_rate(REF_FILTER_RATIO * d.omega_s)))        # (DR15)
 
 
+def start_torque(spec, d) -> np.ndarray:
+    """PD+G's answer to a start error, for the rule's effort check: the motor PD on theta_d - theta, which follows
+    the link's error e(0) within the motor loop's time (the link has not moved yet),
+    |K_P,i e_i(0) + K_D,i e_i'(0)| (DR14a).  (DR6)'s slow-loop estimate is 10 times lower for this law: measured
+    on the UR3 of example-robot-data 0.05 rad off its task, 8.7 Nm predicted at a wrist joint against 99.9 Nm
+    applied, 1.85 times the 54 Nm limit."""
+    e, de = d.start_error()
+    return np.abs(np.asarray(spec.KP_motor, float) * e + np.asarray(spec.KD_motor, float) * de)    # (DR14a)
+
+
 LAW = register(Law(
     name="pd-gravity", title="PD+G", spec=PDGravity, kernel=pd_gravity_kernel, writes_trig=True, state_size=state_size,
     packed_size=packed_size, signals=SIGNALS, initial_state=bl.reference_filter_initial_state, full_state=True,
     state_blocks=(("z3", lambda n, n_par: n), ("z4", lambda n, n_par: n)), freeze=lambda spec: spec,
     conditions=None, filter_rates=bl.reference_filter_rates(2), code=bl.baseline_code, design=design,
+    start_torque=start_torque,
     tuning_space={"controller.gains.KP_motor": (0.05, 20.0), "controller.gains.KD_motor": (0.05, 20.0)},
     reference=Reference(pd_gravity_reference, reference_filter_initial, variants=(
         {"mode": "regulation"}, {"mode": "regulation", "compensation": "online", "iterations": 4},

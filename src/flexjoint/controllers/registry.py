@@ -90,6 +90,9 @@ class Law:
     reference: Reference | None = None   # the law's equations in plain numpy (the conformance checker's oracle)
     design: Callable | None = None    # (spec, controllers.design.DesignPoint) -> {field: value}: the design rule that
                                       # sets every gain left None from the arm it is given (docs/controllers.md)
+    start_torque: Callable | None = None  # (resolved spec, DesignPoint) -> per-joint torque (Nm) the law answers the
+                                          # start error with, for the rule's effort check; None: the slow loop's
+                                          # (M_ii + J_i)(2 omega_s |e'(0)| + omega_s^2 |e(0)|) of (DR6)
     description: str = ""
     references: str = ""
     id: int = field(default=0)
