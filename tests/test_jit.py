@@ -161,7 +161,9 @@ def test_shared_ndof_engines_and_a_literal_n_compilation_give_the_same_run():
     from flexjoint.simulation.reference import SumOfSines
     plant = _ndof_plant()
     ref = SumOfSines([[0.1], [0.2]], [[3.0], [2.0]], [[0.5], [1.0]], [0.0, 0.1])
-    x0 = plant.rest_state(np.array([0.02, -0.03]))
+    # 0.02 / -0.03 rad off the reference (a start at q = (0.02, -0.03), 0.3 rad off joint 2's, had the composite
+    # law's rule apply 1203 Nm at the URDF's 1000 Nm joint 1: its effort check refuses it now)
+    x0 = plant.rest_state(ref(0.0)[0] + np.array([0.02, -0.03]))
     pp = plant.kernel()
     dims = tuple(int(v) for v in pp[:4])
 

@@ -289,7 +289,13 @@ def resolve(spec, plant, q0=None, reference=None, T=None, x0=None, control_rate=
     d = design_point(plant, q0, reference, T, x0, control_rate)
     gains = law.design(spec, d)
     out = replace(spec, **{k: _plain(v) for k, v in gains.items() if k in missing})
-    check_effort(law.title, d, None if law.start_torque is None else np.asarray(law.start_torque(out, d), float))
+    start = None
+    if law.start_torque is not None:
+        try:
+            start = np.broadcast_to(np.asarray(law.start_torque(out, d), float), (d.n,))
+        except (TypeError, ValueError):      # a gain the user gave of the wrong shape: the law's own check names it
+            start = None                      # later, in one line; (DR6) stands in until then
+    check_effort(law.title, d, start)
     check_tracking(law.title, d)
     return out
 
