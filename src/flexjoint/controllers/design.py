@@ -244,8 +244,10 @@ def check_effort(title: str, d: DesignPoint, start=None) -> None:
         i = int(np.argmax(np.where(over, need / lim, -np.inf)))
         what = ("the reference and the start error need" if start[i] > 0.05 * need[i]
                 else "the reference needs")
+        how = ("the reference's rigid inverse dynamics on M + J and the law's answer to the start error"
+               if start[i] > 0.05 * need[i] else "rigid inverse dynamics on M + J")
         raise ValueError(f"controller: {title}'s design rule cannot stay inside joint {names[i]!r}'s URDF effort "
-                         f"limit: {what} {need[i]:.4g} Nm there (rigid inverse dynamics on M + J), over "
+                         f"limit: {what} {need[i]:.4g} Nm there ({how}), over "
                          f"{EFFORT_SHARE:.0%} of its {lim[i]:g} Nm; start on the reference (initial.q), lower "
                          "reference.amplitude or reference.omega, or give controller.gains (docs/controllers.md, "
                          "'Design rules')")
