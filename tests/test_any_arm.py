@@ -243,6 +243,32 @@ def test_off_the_reference_every_law_stays_inside_the_effort_limits_or_is_refuse
     assert ("0.03 wrist", "pd-gravity") not in refused and ("0.03 all", "pd-gravity") not in refused
 
 
+def test_a_sampled_controller_too_slow_for_the_arm_is_refused():
+    """(DR3a): at simulation.control_rate = 1 kHz the Panda's fastest joint (omega_f = 918 rad/s, omega_f Ts =
+    0.92) is beyond what RA-OFTC's and RAC's rules were measured to hold (0.8): both are refused in one line that
+    names the joint and the lowest rate, where before they diverged (measured: at 0.08 and 0.10 s).  At that
+    rate rounded up to one the plant's step divides (1250 Hz) both track; the composite law (its bound 1.0) and
+    PD+G (none) run at 1 kHz, and so does RA-OFTC on the 3-link arm (omega_f Ts = 0.65)."""
+    def task(robot, law, rate):
+        d = task_data(robot, controller=law, T=1.5)
+        d["simulation"].update(control_rate=rate, dt=1e-4)
+        return d
+    for law in ("ra-oftc", "rac"):
+        with pytest.raises(ScenarioError) as exc:
+            build(task("panda", law, 1000.0))
+        msg = str(exc.value)
+        assert "\n" not in msg and "simulation.control_rate = 1000 Hz" in msg and "joint 'panda_joint" in msg, msg
+        low = float(msg.split("at least ")[1].split(" Hz")[0])
+        assert 1100 < low < 1250, msg
+        sc = build(task("panda", law, 1250.0))
+        r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs())
+        assert np.abs(r.e[r.t > 1.0]).max() < RMS_SHARE * AMPLITUDE, law
+    for robot, law in (("panda", "spong-composite"), ("panda", "pd-gravity"), ("three-link", "ra-oftc")):
+        sc = build(task(robot, law, 1000.0))
+        r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs())
+        assert np.abs(r.e[r.t > 1.0]).max() < RMS_SHARE * AMPLITUDE, (robot, law)
+
+
 def test_flexjoint_run_with_only_the_law_named(arm4, tmp_path, capsys):
     """`flexjoint run TASK --set 'controller={kind="..."}'`: the law's own defaults, no gain set, on the
     hand-written arm from a scenario file with a relative URDF path."""

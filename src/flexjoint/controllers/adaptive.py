@@ -487,6 +487,13 @@ def fast_design(d, KP: float = FAST_KP) -> dict:
     return dict(KP=KP, KD=KD, kp=(KP + 1.0 + d.J * d.m_inv) / Jmu, kv=KD / Jmu)       # (DR12)
 
 
+#: (DR3a) the largest omega_f,max Ts at which RA-OFTC's and RAC's rules were measured to hold in a sampled loop
+#: (Euler, zero-order hold, the task of docs/controllers.md, 2 s): they tracked at 0.35 to 0.73 (the two-link,
+#: the 3-link and the UR3, finger_edu and Panda at rates from 1 to 10 kHz) and diverged at 0.92 (the Panda at
+#: 1 kHz), 1.31 and above
+SAMPLE_LIMIT = 0.8
+
+
 def start_torque(spec, d) -> np.ndarray:
     """RA-OFTC's and RAC's answer to a start error, for the rule's effort check (DR6a).  u_s answers through the
     diagonal K_s s of (33), K_s,i = omega_s (M_ii + J_i) (DR7), with s(0) = e'(0) + Lambda e(0); at t = 0 the

@@ -253,6 +253,26 @@ def check_effort(title: str, d: DesignPoint, start=None) -> None:
                          "'Design rules')")
 
 
+def check_sampling(title: str, d: DesignPoint, limit: float | None) -> None:
+    """ValueError (one line) when a sampled controller is too slow for the arm's fastest joint (DR3a):
+    omega_f,max / control_rate above ``limit``, the law's measured bound (Law.sample_limit; docs/controllers.md,
+    'Design rules')."""
+    if limit is None or not d.control_rate:
+        return
+    i = int(np.argmax(d.omega_f))
+    ratio = float(d.omega_f[i]) / float(d.control_rate)
+    if ratio <= limit:
+        return
+    arm = getattr(d.plant.rigid, "arm", None)
+    names = getattr(arm, "joint_names", None)
+    joint = repr(names[i]) if names is not None and len(names) == d.n else str(i + 1)
+    raise ValueError(f"controller: {title}'s design rule cannot control joint {joint}'s fast frequency "
+                     f"{float(d.omega_f[i]):.4g} rad/s (DR1) at simulation.control_rate = {float(d.control_rate):g} "
+                     f"Hz: omega_f Ts = {ratio:.2f}, above the {limit:g} up to which it was measured to hold; raise "
+                     f"simulation.control_rate to at least {float(d.omega_f[i]) / limit:.4g} Hz, or give "
+                     "controller.gains (docs/controllers.md, 'Design rules')")
+
+
 def reference_omega(reference) -> float | None:
     """The highest frequency (rad/s) of a sum-of-sines reference's terms with an amplitude, or None."""
     om, amp = getattr(reference, "omega", None), getattr(reference, "amplitude", None)
@@ -298,6 +318,7 @@ def resolve(spec, plant, q0=None, reference=None, T=None, x0=None, control_rate=
         except (TypeError, ValueError):      # a gain the user gave of the wrong shape: the law's own check names it
             start = None                      # later, in one line; (DR6) stands in until then
     check_effort(law.title, d, start)
+    check_sampling(law.title, d, law.sample_limit)
     check_tracking(law.title, d)
     return out
 

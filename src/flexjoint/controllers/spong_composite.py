@@ -143,12 +143,18 @@ def design(spec, d) -> dict:
                 Kv_fast=2.0 * FAST_ZETA * d.J * np.sqrt(1.0 / d.J + d.m_inv))            # (DR17)
 
 
+#: (DR3a) the largest omega_f,max Ts at which the composite rule was measured to hold in a sampled loop (Euler,
+#: zero-order hold, the task of docs/controllers.md): it tracked at 0.37 to 0.92 (the Panda at 1 kHz) and diverged
+#: at 1.31 (finger_edu at 5 kHz) and above
+SAMPLE_LIMIT = 1.0
+
+
 LAW = register(Law(
     name="spong-composite", title="Composite", spec=SpongComposite, kernel=spong_composite_kernel,
     state_size=state_size, packed_size=packed_size, signals=SIGNALS, initial_state=bl.no_initial_state,
     writes_trig=True,
     full_state=True, state_blocks=(), freeze=lambda spec: spec, conditions=None, filter_rates=None,
-    code=bl.baseline_code, design=design,
+    code=bl.baseline_code, design=design, sample_limit=SAMPLE_LIMIT,
     tuning_space={"controller.gains.KP_slow": (0.05, 20.0), "controller.gains.KD_slow": (0.05, 20.0),
                   "controller.gains.Kv_fast": (0.02, 20.0)},
     reference=Reference(spong_composite_reference, no_state),
