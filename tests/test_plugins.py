@@ -157,6 +157,20 @@ def test_a_law_that_breaks_the_contract_is_refused(tmp_path):
                                 "kind_, n_, n_par_, n_mc_)"), p.stderr
 
 
+def test_the_design_hooks_of_a_law_are_checked():
+    """A law's optional design hooks (docs/extending.md): start_torque a function, sample_limit a positive
+    number, each or None; anything else is refused naming the field."""
+    from dataclasses import replace
+    from flexjoint.controllers import registry
+    from flexjoint.controllers.plugins import check_law
+    law = registry.get("ra-oftc")
+    assert check_law(law) == "" and check_law(replace(law, start_torque=None, sample_limit=None)) == ""
+    assert check_law(replace(law, start_torque=3.0)) == "start_torque: must be a function or None, got 3.0"
+    assert check_law(replace(law, design="rule")) == "design: must be a function or None, got 'rule'"
+    for bad in ("0.8", -1.0, 0.0, float("nan"), True):
+        assert check_law(replace(law, sample_limit=bad)).startswith("sample_limit: must be a positive number"), bad
+
+
 def test_a_broken_entry_point_names_its_package(tmp_path):
     """An installed package whose entry point fails: every command refuses in one line naming the package."""
     dist = tmp_path / "broken_pkg-0.1.dist-info"

@@ -19,6 +19,8 @@ laws it registered are taken out again.
 """
 from __future__ import annotations
 
+import math
+
 import importlib
 import importlib.util
 import inspect
@@ -225,10 +227,14 @@ def check_law(law) -> str:
             if total != law.state_size(n, npar):
                 return (f"state_blocks: sizes add up to {total} at n = {n}, n_par = {npar}, but state_size is "
                         f"{law.state_size(n, npar)}")
-    for label in ("filter_rates", "code", "freeze", "conditions", "on_grid"):
+    for label in ("filter_rates", "code", "freeze", "conditions", "on_grid", "design", "start_torque"):
         v = getattr(law, label)
         if v is not None and not callable(v):
             return f"{label}: must be a function or None, got {v!r}"
+    lim = law.sample_limit
+    if lim is not None and (isinstance(lim, bool) or not isinstance(lim, (int, float))
+                            or not math.isfinite(lim) or lim <= 0):
+        return f"sample_limit: must be a positive number (omega_f,max Ts) or None, got {lim!r}"
     ref = law.reference
     if ref is not None and not (isinstance(ref, registry.Reference) and callable(ref.derivative)
                                 and callable(ref.initial_state)):
