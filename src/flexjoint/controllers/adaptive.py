@@ -495,19 +495,21 @@ SAMPLE_LIMIT = 0.8
 
 
 def start_torque(spec, d) -> np.ndarray:
-    """RA-OFTC's and RAC's answer to a start error, for the rule's effort check (DR6a).  u_s answers through the
-    diagonal K_s s of (33), K_s,i = omega_s (M_ii + J_i) (DR7), with s(0) = e'(0) + Lambda e(0); at t = 0 the
-    elastic torque is still the rest state's, so eta(0) = h0 - Z of (13)-(14) carries M (M + J)^-1 of that
-    answer and u_f = K_P eta of (40) adds it again:
-        v = K_s s(0) = (M_ii + J_i) (omega_s^2 e_i(0) + omega_s e_i'(0)),   |v + K_P M (M + J)^-1 v|      (DR6a)
-    (M at q0).  Measured from 0.03 rad off the task, per joint, applied against predicted: 771.7, 173.4, 18.9 Nm
-    against 790, 177, 19.5 on the 3-link arm; 87.9, 67.5, 12.3, 2.1 against the 4-DOF arm's prediction in
-    tests/test_any_arm.py (the slow loop alone, (DR6) on M's diagonal: 441.6, 95.9, 13.5 on the 3-link arm)."""
-    KP = np.broadcast_to(np.asarray(spec.KP, float), (d.n,))
+    """RA-OFTC's and RAC's answer to a start error, for the rule's effort check (DR6a).  u_s of (33) / (66)
+    answers it through K_s s(0), s(0) = e'(0) + Lambda e(0), and through (M_hat + J) q_r'' with
+    q_r'' = q_d'' + Lambda e'(0) of (29); at t = 0 the elastic torque is still the rest state's, so
+    eta(0) = h0 - Z of (13)-(14) carries M (M + J)^-1 of that answer and u_f = K_P eta of (40) adds it again:
+        v = K_s s(0) + (M + J) Lambda e'(0),   |v + K_P M (M + J)^-1 v|                                  (DR6a)
+    (M at q0).  Measured from rest 0.03 rad off the task, per joint, applied against predicted: 771.7, 173.4,
+    18.9 Nm against 790, 177, 19.5 on the 3-link arm; RAC on the paper scenario's start (0.016 rad and
+    0.87 rad/s off) 958 Nm at joint 1 at t = 0, predicted 1216 with t = 0's feedforward.  RA-OFTC's filter start
+    after a start velocity error spikes above it (docs/controllers.md, 'Design rules')."""
+    n = d.n
+    KP, Ks, Lam = (np.broadcast_to(np.asarray(v, float), (n,)) for v in (spec.KP, spec.Ks, spec.Lambda))
     e, de = d.start_error()
-    w = d.omega_s
-    v = (d.m + d.J) * (w * w * e + w * de)                                             # K_s s(0), (33)
-    return np.abs(v + KP * (d.M @ np.linalg.solve(d.M + np.diag(d.J), v)))             # (DR6a)
+    MJ = d.M + np.diag(d.J)
+    v = Ks * (de + Lam * e) + MJ @ (Lam * de)                                          # K_s s(0), (33); (29)
+    return np.abs(v + KP * (d.M @ np.linalg.solve(MJ, v)))                             # (DR6a)
 
 
 def filter_design(d, KP: float = FAST_KP) -> float:

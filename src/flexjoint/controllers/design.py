@@ -176,12 +176,12 @@ class DesignPoint:
             peak = np.maximum(peak, np.einsum("ij,ik,kj->j", dY, A, dY))
         return peak
 
-    def feedforward(self) -> np.ndarray:
+    def feedforward(self, at_start: bool = False) -> np.ndarray:
         """max over the motion of |(M(q_d) + J) q_d'' + C(q_d, q_d') q_d' + G(q_d)|, per joint: the torque
-        the rigid inverse dynamics asks for along the reference (DR5)."""
+        the rigid inverse dynamics asks for along the reference (DR5); ``at_start``: the same at t = 0 only."""
         rig = self.plant.rigid
         ts, ref = self.motion
-        ts = np.concatenate([[0.0], ts])
+        ts = np.zeros(1) if at_start else np.concatenate([[0.0], ts])
         peak = np.zeros(self.n)
         for t in ts:
             q, qd, qdd = (np.asarray(v, float) for v in ref(float(t)))
@@ -231,14 +231,14 @@ def _effort_limits(plant):
 
 def check_effort(title: str, d: DesignPoint, start=None) -> None:
     """ValueError (one line) when the torque a rule must deliver exceeds EFFORT_SHARE of a URDF effort limit:
-    the feedforward along the reference (DR5), at the start plus the answer to the start error: ``start``, the
-    law's own (Law.start_torque), else the slow loop's (DR6)."""
+    the feedforward along the reference (DR5), and at t = 0 the feedforward there plus the answer to the start
+    error: ``start``, the law's own (Law.start_torque), else the slow loop's (DR6)."""
     lim, names = _effort_limits(d.plant)
     if lim is None or not np.any(np.isfinite(lim)) or d.reference is None:
         return
     ff = d.feedforward()
     start = d.start_torque() if start is None else start
-    need = np.maximum(ff, ff + start)
+    need = np.maximum(ff, d.feedforward(at_start=True) + start)     # the start's answer adds to t = 0's feedforward
     over = need > EFFORT_SHARE * lim
     if np.any(over):
         i = int(np.argmax(np.where(over, need / lim, -np.inf)))
