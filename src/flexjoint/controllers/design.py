@@ -140,10 +140,12 @@ class DesignPoint:
         acc = np.zeros(rig.n_par)
         for t in ts:
             q, qd, qdd = (np.asarray(v, float) for v in ref(float(t)))
-            Y = rig.Y(q, qd, qd, qdd)
-            A = np.linalg.inv(rig.M(q) + np.diag(self.J))
-            acc += np.einsum("ij,ik,kj->j", Y, A, Y)
+            acc += self._weighted(q, rig.Y(q, qd, qd, qdd))
         return np.maximum(acc / len(ts), self.start_excitation)
+
+    def _weighted(self, q, Y) -> np.ndarray:
+        """Y_j^T (M(q) + J)^-1 Y_j for every column j of the regressor Y."""
+        return np.einsum("ij,ik,kj->j", Y, np.linalg.inv(self.plant.rigid.M(q) + np.diag(self.J)), Y)
 
     @cached_property
     def start_excitation(self) -> np.ndarray:
@@ -172,8 +174,7 @@ class DesignPoint:
             de = (s0 - w * e0 - w * s0 * t) * E
             q_d, qd_d, qdd_d = (np.asarray(v, float) for v in self.reference(float(t)))
             dY = rig.Y(q_d - e, qd_d - de, qd_d + w * e, qdd_d + w * de) - rig.Y(q_d, qd_d, qd_d, qdd_d)
-            A = np.linalg.inv(rig.M(q_d - e) + np.diag(self.J))
-            peak = np.maximum(peak, np.einsum("ij,ik,kj->j", dY, A, dY))
+            peak = np.maximum(peak, self._weighted(q_d - e, dY))
         return peak
 
     def feedforward(self, at_start: bool = False) -> np.ndarray:

@@ -19,11 +19,10 @@ laws it registered are taken out again.
 """
 from __future__ import annotations
 
-import math
-
 import importlib
 import importlib.util
 import inspect
+import math
 import os
 import sys
 import traceback

@@ -224,7 +224,8 @@ def design(spec, d) -> dict:
 LAW = register(Law(
     name="rac", title="RAC", spec=RAC, kernel=rac_kernel, writes_trig=True, state_size=ad.state_size,
     packed_size=ad.packed_size, signals=ad.SIGNALS, initial_state=rac_initial_state, full_state=True,
-    state_blocks=ad.STATE_BLOCKS, freeze=ad.freeze, conditions=_conditions, design=design, start_torque=ad.start_torque, sample_limit=ad.SAMPLE_LIMIT,
+    state_blocks=ad.STATE_BLOCKS, freeze=ad.freeze, conditions=_conditions, design=design,
+    start_torque=ad.start_torque, sample_limit=ad.SAMPLE_LIMIT,
     tuning_space=dict(ad.TUNING_SPACE), filter_rates=_rac_rates, code=ad.law_code,
     reference=Reference(rac_reference, rac_reference_initial_state, variants=(
         {"h0dot": "filter"}, {"regressor": "improved"})),

@@ -300,7 +300,8 @@ def design(spec, d) -> dict:
 LAW = register(Law(
     name="ra-oftc", title="RA-OFTC", spec=RAOFTC, kernel=raoftc_kernel, writes_trig=True, state_size=ad.state_size,
     packed_size=ad.packed_size, signals=ad.SIGNALS, initial_state=raoftc_initial_state, full_state=False,
-    state_blocks=ad.STATE_BLOCKS, freeze=ad.freeze, conditions=_conditions, design=design, start_torque=ad.start_torque, sample_limit=ad.SAMPLE_LIMIT,
+    state_blocks=ad.STATE_BLOCKS, freeze=ad.freeze, conditions=_conditions, design=design,
+    start_torque=ad.start_torque, sample_limit=ad.SAMPLE_LIMIT,
     tuning_space={**{k: v for k, v in list(ad.TUNING_SPACE.items())[:4]},
                   "controller.gains.A1|controller.gains.B1|controller.gains.A2|controller.gains.B2": (0.05, 5.0),
                   **{k: v for k, v in list(ad.TUNING_SPACE.items())[4:]}}, filter_rates=ad.filter_rates, code=ad.law_code,

@@ -92,7 +92,7 @@ class Law:
                                       # sets every gain left None from the arm it is given (docs/controllers.md)
     start_torque: Callable | None = None  # (resolved spec, DesignPoint) -> per-joint torque (Nm) the law answers the
                                           # start error with, for the rule's effort check; None: the slow loop's
-                                          # (M_ii + J_i)(2 omega_s |e'(0)| + omega_s^2 |e(0)|) of (DR6)
+                                          # |(M + J)(omega_s^2 e(0) + 2 omega_s e'(0))| of (DR6)
     sample_limit: float | None = None     # the largest omega_f,max / control_rate (omega_f of (DR1), rad/s, against
                                           # Hz) at which the law's design rule was measured to hold in a sampled
                                           # loop; beyond it the rule refuses, in one line (None: not checked)
