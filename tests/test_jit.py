@@ -114,6 +114,29 @@ def test_compile_in_background_fills_the_cache(seeded_cache):
     assert out.stdout.split() == ["False", "0", "True"]
 
 
+def test_a_command_on_a_cold_cache_compiles_the_metrics_beside(monkeypatch, tmp_path):
+    """`flexjoint run` and `flexjoint simulate` start a helper for the metrics kernels (which they reach after the
+    run) when the cache lacks them and no helper of the process is at work; none when they are cached or one is."""
+    from flexjoint import _jit
+    from flexjoint.cli.main import main
+    from flexjoint.metrics import kernels
+    started = []
+    monkeypatch.setattr(_jit, "compile_in_background", lambda target, **kw: started.append(target))
+    monkeypatch.setattr(_jit, "is_cached", lambda fn: fn is not kernels.table1_row)
+    assert main(["run", "paper", "--set", "simulation.T=0.002", "--out", str(tmp_path / "a")]) == 0
+    assert main(["simulate", "--T", "0.002", "--out", str(tmp_path / "b")]) == 0
+    assert started == ["flexjoint.metrics.kernels:compile_kernels"] * 2
+    monkeypatch.setattr(_jit, "_STARTED", [subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])])
+    try:
+        assert _jit.helper_running() and kernels.compile_beside() is None        # one at work: no second
+    finally:
+        _jit._STARTED[0].kill()
+        _jit._STARTED[0].wait()
+    assert not _jit.helper_running()
+    monkeypatch.setattr(_jit, "is_cached", lambda fn: True)
+    assert kernels.compile_beside() is None and len(started) == 2               # cached: none
+
+
 _NDOF_HELPER = textwrap.dedent("""
     from flexjoint._jit import is_cached
     from flexjoint.models import urdf
@@ -124,25 +147,28 @@ _NDOF_HELPER = textwrap.dedent("""
     p = urdf._HELPER[0]
     p.wait(timeout=400)
     three_link_arm()                       # once per process
-    print(before, p.returncode, is_cached(ndof_M), len(urdf._HELPER), ndof_M.signatures == [])
+    from flexjoint.metrics.kernels import table1_row
+    print(before, p.returncode, is_cached(ndof_M), len(urdf._HELPER), ndof_M.signatures == [], is_cached(table1_row),
+          table1_row.signatures == [])
 """)
 
 
 def test_a_urdf_robot_on_a_cold_cache_compiles_the_ndof_kernels_beside(seeded_cache):
     """Loading a URDF robot on a cache without the n-DOF kernels starts one helper process that compiles the
     kernels every run needs (models/plant.py::compile_ndof_kernels) into the shared cache, while this process
-    goes on; this process compiled none of them itself.  (The cache is a copy of the session's less the n-DOF
-    and plant kernels: the helper is started by their absence, and compiles them.)"""
+    goes on; this process compiled none of them itself.  (The cache is a copy of the session's less the n-DOF,
+    plant and metrics kernels: the helper is started by their absence, and compiles them, the metrics last.)"""
     pytest.importorskip("pinocchio")
     if (os.cpu_count() or 1) < 2:
         pytest.skip("one core: no helper (it would only compete)")
     env = dict(os.environ, NUMBA_CACHE_DIR=str(seeded_cache("flexjoint.models.ndof.",
-                                                           "flexjoint.models.plant.plant_kernel")))
+                                                           "flexjoint.models.plant.plant_kernel",
+                                                           "flexjoint.metrics.")))
     env.pop("NUMBA_DISABLE_JIT", None)
     env.pop("FLEXJOINT_COMPILE_HELPER", None)
     out = subprocess.run([sys.executable, "-c", _NDOF_HELPER], env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
-    assert out.stdout.split() == ["False", "0", "True", "1", "True"]
+    assert out.stdout.split() == ["False", "0", "True", "1", "True", "True", "True"]   # the metrics last
 
 
 # ---- n-DOF robots: the engines take n at run time, one compilation for every robot

@@ -325,6 +325,15 @@ def is_cached(fn) -> bool:
 HELPER_ENV = "FLEXJOINT_COMPILE_HELPER"
 
 
+#: the helpers this process started (compile_in_background), to tell whether one is still at work
+_STARTED: list = []
+
+
+def helper_running() -> bool:
+    """Whether a helper that this process started is still compiling (a second would only compete)."""
+    return any(p.poll() is None for p in _STARTED)
+
+
 def compile_in_background(target: str, min_cores: int = 2, payload=None):
     """Start a helper process that runs ``target`` ('package.module:function'), which compiles
     kernels into the shared cache, while this process goes on compiling others.  ``payload``: a
@@ -358,6 +367,7 @@ def compile_in_background(target: str, min_cores: int = 2, payload=None):
     # the helper inherits the environment, so it computes the same cache folder (CACHE_DIR)
     proc = subprocess.Popen([sys.executable, "-c", code], env=dict(os.environ, **{HELPER_ENV: "1"}),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _STARTED.append(proc)
 
     def stop():
         if proc.poll() is None:

@@ -368,6 +368,7 @@ def simulate_data(args) -> dict:
 
 
 def _cmd_simulate(args) -> int:
+    from ..metrics.kernels import compile_beside
     from ..metrics.table1 import format_metrics, table1_metrics, to_jsonable
     from ..report.outputs import NULL_NOTE, check_out_dir, dumps, staged
     from ..scenarios.schema import build
@@ -379,6 +380,7 @@ def _cmd_simulate(args) -> int:
     s = sc.model.simulation
     if s.dt is not None:
         check_run(s.T, s.dt, floats_per_record=record_floats(sc.plant.n))
+    compile_beside()                   # cold cache: the metrics compile on a second core while the engine does
     r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs())
     m = table1_metrics(r, sc.reference.peak_amplitude(), sc.metric_settings())
     with staged(Path(args.out)) as (tmp, _):
@@ -456,6 +458,7 @@ def _cmd_scenarios(args) -> int:
 
 
 def _cmd_run(args) -> int:
+    from ..metrics.kernels import compile_beside
     from ..metrics.table1 import format_metrics, table1_metrics
     from ..report.run import write_run_outputs
     from ..simulation import simulate
@@ -480,6 +483,7 @@ def _cmd_run(args) -> int:
     elif s.dt is not None:
         check_run(s.T, s.dt, floats_per_record=record_floats(sc.plant.n), record_every=s.record_every)
     print(f"flexjoint run: {sc.name} ({sc.controller.name}), T = {s.T:g} s ...", file=sys.stderr, flush=True)
+    compile_beside()                   # cold cache: the metrics compile on a second core while the engine does
     r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs(),
                  physics=args.plant, control_rate=args.control_rate, progress=args.plant == "mujoco",
                  settings={"scenario": sc.as_dict(), "controller": sc.controller.settings()})

@@ -213,6 +213,17 @@ def _rms_tab_sums(t, E, sample, per_joint):
     return acc
 
 
+def compile_beside():
+    """On a cold cache, compile :func:`table1_row` in a helper process (on a second core) while this one
+    compiles the engine: a command's metrics come after its run, on the critical path otherwise.  None when
+    the kernel is cached or a helper of this process is still at work (the n-DOF robots' helper compiles the
+    metrics after its own kernels: models/plant.py::compile_ndof_kernels).  Returns the Popen or None."""
+    from .._jit import compile_in_background, helper_running, is_cached
+    if is_cached(table1_row) or helper_running():
+        return None
+    return compile_in_background("flexjoint.metrics.kernels:compile_kernels")
+
+
 def compile_kernels() -> None:
     """Compile (or load from the cache) :func:`table1_row` for the argument types that
     single runs (metrics/table1.py) and batches pass it.  Run in a helper process by

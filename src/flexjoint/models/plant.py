@@ -167,12 +167,17 @@ class FlexibleJointPlant:
 
 
 def compile_ndof_kernels() -> None:
-    """Compile (into numba's cache) the kernels that every n-DOF robot's run needs before its own engine: the
-    reference and the disturbance, then the plant's M, C q', G, trig block and Cholesky solve (models/ndof.py,
-    _linalg.py).  Run in a helper process (flexjoint._jit.compile_in_background) when a URDF robot is loaded
-    on a cold cache, while the main process compiles the base parameters and the rest state; the main process
-    loads what is ready and compiles the rest itself, with the same result either way.  The n-DOF kernels take
-    n at run time, so the packaged 3-link arm's compilation serves every robot."""
+    """Compile (into numba's cache) the kernels that every n-DOF robot's run needs before its own engine.
+
+    Run in a helper process (flexjoint._jit.compile_in_background) when a URDF robot is loaded on a cold
+    cache; the main process loads what is ready and compiles the rest itself, with the same result either
+    way.  The n-DOF kernels take n at run time, so the packaged 3-link arm's compilation serves every robot.
+    The order is that of the main process's needs, read from the end: the main process computes the base
+    parameters (the regressor) and then calls G, M and C q' from Python (rest state, design rules), so the
+    helper compiles the reference and the disturbance first, then C q', M and G for the kind that scenarios
+    build (base parameters: the regressor is in the cache by then), then the plant's right-hand side, last
+    the metrics kernels (metrics/kernels.py::compile_kernels), which a command reaches after its run."""
+    from ..metrics.kernels import compile_kernels
     from ..simulation.disturbance import Disturbance, disturbance_eval
     from ..simulation.reference import SumOfSines, reference_eval
     from .robots import three_link_arm
@@ -182,9 +187,15 @@ def compile_ndof_kernels() -> None:
     reference_eval(ref.kernel(), 0.0, w, 0)
     _, levels, dp = Disturbance(n=n).kernel(1.0)
     disturbance_eval(levels, 0, dp, 0.0, w, 0)
-    plant = FlexibleJointPlant(three_link_arm().rigid_model((0.1,) * n, base=False), K=1e4)
+    model = three_link_arm().rigid_model((0.1,) * n)         # kind NDOF_BASE, as a scenario builds it
+    q = np.full(n, 0.1)
+    model.Cv(q, q, q)
+    model.M(q)
+    model.G(q)
+    plant = FlexibleJointPlant(model, K=1e4)
     x = np.zeros(plant.state_size)
     plant_rhs(plant.kernel(), x, np.zeros_like(x), 0, np.zeros(plant._wl.size), plant._wl)
+    compile_kernels()
 
 
 def plant_rhs(pp, x, dx, do, w, wl):
