@@ -116,6 +116,7 @@ def _cli(*args, cwd=None):
 def test_cli_run_and_scenarios(tmp_path):
     p = _cli("scenarios")
     assert p.returncode == 0 and "paper" in p.stdout and "quintic-move" in p.stdout
+    assert "soft-joints" in p.stdout and p.stderr == ""      # a listing runs nothing: no design warning of a run
     out = tmp_path / "q"
     p = _cli("run", "quintic-move", "--set", "simulation.T=1.5", "--out", str(out))
     assert p.returncode == 0, p.stderr

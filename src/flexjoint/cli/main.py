@@ -443,17 +443,20 @@ def _note(line: str) -> None:
 
 
 def _cmd_scenarios(args) -> int:
+    import warnings
     from ..scenarios.schema import ScenarioError, load_packaged, packaged, packaged_data, robot_scenarios
-    for name in packaged():
-        sc = load_packaged(name)
-        print(f"{name:19s} {sc.controller.name:8s} {sc.model.description}")
-    for name in robot_scenarios():          # URDF robots: need Pinocchio (flexjoint[robots])
-        try:
+    with warnings.catch_warnings():          # a listing runs nothing: a scenario's design warnings are for its run
+        warnings.simplefilter("ignore")
+        for name in packaged():
             sc = load_packaged(name)
             print(f"{name:19s} {sc.controller.name:8s} {sc.model.description}")
-        except ScenarioError as exc:
-            data = packaged_data(name)
-            print(f"{name:19s} {'-':8s} {data.get('description', '')} (not available here: {exc.problems[0]})")
+        for name in robot_scenarios():          # URDF robots: need Pinocchio (flexjoint[robots])
+            try:
+                sc = load_packaged(name)
+                print(f"{name:19s} {sc.controller.name:8s} {sc.model.description}")
+            except ScenarioError as exc:
+                data = packaged_data(name)
+                print(f"{name:19s} {'-':8s} {data.get('description', '')} (not available here: {exc.problems[0]})")
     return 0
 
 
