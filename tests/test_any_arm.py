@@ -213,6 +213,32 @@ def test_the_adaptive_laws_start_off_the_reference(arm4):
         assert 0.0 < tiny.max() < 1e-12 * dp.excitation.max()                          # continuous at 0
 
 
+def test_ra_oftc_starts_at_rest_on_a_moving_reference_inside_the_effort_limits(arm4):
+    """(F9a) RA-OFTC's default filter start, `rest`: an arm at rest on a reference that moves at t = 0 (sines from
+    their zero, q_d'(0) = 0.31, 0.25, 0.19, 0.16 rad/s) starts with v1(0) = q_d'(0), the e'(0) of an arm at rest,
+    and every |u| stays inside the hand-written arm's effort limits (120, 120, 60, 15 Nm): peaks of 51, 25, 6.5,
+    1.0 Nm.  The bumpless start (v1(0) = 0) passed the same effort check and applied 470, 433 and 130 Nm on
+    joints 1-3, K_D v2 while v1 climbed to e'(0)."""
+    d = task_data(str(arm4), controller="ra-oftc", J=ARM4_J, K=ARM4_K, name="arm4", T=0.3)
+    d["reference"].update(phase=0.0, amplitude=[0.1, 0.08, 0.06, 0.05])
+    d["initial"]["q"] = d["reference"]["offset"]                                  # at rest on q_d(0)
+    peaks, starts = {}, {}
+    for init in ("rest", "bumpless"):
+        d["controller"]["filter_init"] = init
+        sc = build(d)
+        dq_d0 = sc.reference(0.0)[1]
+        assert np.allclose(dq_d0, np.pi * np.array([0.1, 0.08, 0.06, 0.05])) and not np.any(sc.x0[8:12])
+        r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs())
+        lim = np.asarray(sc.arm.effort_limit)
+        peaks[init], starts[init] = np.abs(r.u).max(axis=0) / lim, r.signals["v1"][0]
+        if init == "rest":
+            np.testing.assert_allclose(r.signals["v1"][0], dq_d0, rtol=1e-12)           # v1(0) = q_d'(0) - 0
+            np.testing.assert_allclose(r.xc[0][:4], dq_d0, rtol=1e-12)                  # y1(0) = v1(0) - B1 e(0), e(0) = 0
+            assert np.abs(r.e[r.t > 0.2]).max() < RMS_SHARE * AMPLITUDE
+    assert np.all(peaks["rest"] <= 0.9), peaks                                       # inside the check's 90 %
+    assert np.all(starts["bumpless"] == 0.0) and peaks["bumpless"].max() > 3.0, peaks   # the spike it avoids
+
+
 def test_off_the_reference_every_law_stays_inside_the_effort_limits_or_is_refused(arm4):
     """The rules' effort check at a start off the reference: each law at its defaults, 0.03 and 0.05 rad below
     the task on every joint or on the wrist alone of the hand-written arm (effort limits 120, 120, 60, 15 Nm),

@@ -139,7 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--dt", type=_positive(), default=1e-4, help="RK4 step in s (default 1e-4)")
     pp.add_argument("--T", type=_positive(), default=3.0, help="duration in s (default 3)")
     pp.add_argument("--p-hat0-scale", type=_positive(), default=1.0, help="P_hat(0) = scale * P (default 1)")
-    pp.add_argument("--filter-init", choices=["bumpless", "zero"], default="bumpless",
+    pp.add_argument("--filter-init", choices=["bumpless", "zero", "rest"], default="bumpless",
                     help="start of the differential filters (default bumpless; docs/fidelity.md)")
     pp.add_argument("--quiet", action="store_true", help="print only the table")
 

@@ -20,7 +20,7 @@ import numpy as np
 from .._jit import njit, py
 from .._layout import work_layout
 from .._linalg import sign
-from ..filters.differential import INIT_CODES, filter_derivative, filter_initial_state, filter_output
+from ..filters.differential import INIT_BUMPLESS, INIT_CODES, filter_derivative, filter_initial_state, filter_output
 from ..models.rigid import rigid_M
 from . import adaptive as ad
 from .adaptive import (FAST_CONSTANT, FAST_GAINS, READING_PAPER, READINGS, REGRESSOR_IMPROVED, REGRESSORS,
@@ -30,6 +30,12 @@ from .registry import Law, Reference, register
 
 #: section 6's filter rates (19)-(21): A1 = B1 = A2 = B2 = 1000 I
 SECTION6_FILTERS = dict(A1=1000.0, B1=1000.0, A2=1000.0, B2=1000.0)
+
+
+#: the law's filter starts (docs/fidelity.md, R7 and F9a): the filters' own two, and ``rest``, bumpless from the
+#: e'(0) of an arm at rest (v1(0) = q_d'(0): q'(0) = 0), v2(0) = 0
+INIT_REST = 2
+FILTER_INITS = {**INIT_CODES, "rest": INIT_REST}
 
 
 @dataclass(frozen=True)
@@ -57,7 +63,7 @@ class RAOFTC(AdaptiveSpec):
     reading: str = "implementable"
     regressor: str = "improved"
     sigma: float = 0.0
-    filter_init: str = "bumpless"
+    filter_init: str = "rest"
 
     name = "RA-OFTC"
     key = "ra-oftc"
@@ -66,8 +72,9 @@ class RAOFTC(AdaptiveSpec):
     @classmethod
     def section6(cls, **kw) -> "RAOFTC":
         """Section 6's gains (the paper scenario's: K_s = 80, Lambda = 20, K_P = 1, K_D = 0.01, A = B = 1000,
-        Gamma = 1000, Gamma_d = 20), with ``kw`` replacing any field."""
-        return cls(**{**ad.SECTION6, **SECTION6_FILTERS, "kp": 0.0, "kv": 0.0, **kw})
+        Gamma = 1000, Gamma_d = 20), the bumpless filter start of the paper run (docs/fidelity.md, R7), with ``kw``
+        replacing any field."""
+        return cls(**{**ad.SECTION6, **SECTION6_FILTERS, "kp": 0.0, "kv": 0.0, "filter_init": "bumpless", **kw})
 
     def __post_init__(self):
         if self.fast_gains != "computed":          # the constant gains (40) read K_P, K_D only: k_p, k_v unused
@@ -98,7 +105,7 @@ class RAOFTC(AdaptiveSpec):
         kv = _vec(f"{p}.kv", self.kv, n, allow_zero=fast == FAST_CONSTANT)
         A1, B1 = _vec(f"{p}.A1", self.A1, n), _vec(f"{p}.B1", self.B1, n)
         A2, B2 = _vec(f"{p}.A2", self.A2, n), _vec(f"{p}.B2", self.B2, n)
-        init = _choice("controller.filter_init", self.filter_init, INIT_CODES)
+        init = _choice("controller.filter_init", self.filter_init, FILTER_INITS)
         return dict(
             lam_c=float(self.lambda_c), m1=float(self.m1), l1=float(self.l1),
             A1=A1, B1=B1, A2=A2, B2=B2, kp=kp, kv=kv, fast_gains=fast,
@@ -203,7 +210,11 @@ def raoftc_initial_state(lp, xc, w, wl):
     sig = np.zeros(ad.N_SIGNALS * n)
     for i in range(n):
         sig[i] = w[wl.ref + i] - w[wl.meas + i]
-    py(filter_initial_state)(n, ll.init1, lp, ll.B1, sig, 0, xc, 0)
+    rest = ll.init1 == INIT_REST
+    py(filter_initial_state)(n, INIT_BUMPLESS if rest else ll.init1, lp, ll.B1, sig, 0, xc, 0)
+    if rest:                                           # v1(0) = e'(0) of an arm at rest: q_d'(0) - 0 (F9a)
+        for i in range(n):
+            xc[i] += w[wl.ref + n + i]
     for i in range(n):
         xc[n + i] = 0.0
     for j in range(npar):
@@ -211,7 +222,7 @@ def raoftc_initial_state(lp, xc, w, wl):
     for j in range(3):
         xc[2 * n + npar + j] = lp[ll.d_hat0 + j]
     law_eval(lp, xc, 0, np.zeros_like(xc), 0, sig, 0, w, wl)
-    py(filter_initial_state)(n, ll.init2, lp, ll.B2, sig, n, xc, n)                # on eta(0)
+    py(filter_initial_state)(n, INIT_BUMPLESS if rest else ll.init2, lp, ll.B2, sig, n, xc, n)   # on eta(0)
 
 
 def raoftc_reference(spec, plant, xc, x, model):
@@ -267,9 +278,10 @@ def raoftc_reference_initial_state(spec, plant, x, model):
     """y1(0) from e(0), P_hat(0), d_hat(0), then y2(0) from eta(0): the filter starts of docs/fidelity.md (F9)."""
     g = ad.reference_parameters(spec, plant)
     n, n_par = plant.n, plant.rigid.n_par
-    bumpless = spec.filter_init == "bumpless"                         # y(0) = -B xbar(0): v(0) = 0; else 0
+    bumpless = spec.filter_init in ("bumpless", "rest")             # y(0) = v(0) - B xbar(0); else y(0) = 0
     e = x.q_d - x.q
-    xc = np.concatenate([-g["B1"] * e if bumpless else np.zeros(n), np.zeros(n), g["P_hat0"], g["d_hat0"]])
+    v1 = x.dq_d if spec.filter_init == "rest" else np.zeros(n)     # rest: v1(0) = q_d'(0) - q'(0), q'(0) = 0
+    xc = np.concatenate([v1 - g["B1"] * e if bumpless else np.zeros(n), np.zeros(n), g["P_hat0"], g["d_hat0"]])
     eta = raoftc_reference(spec, plant, xc, x, model)[2]["eta"]
     xc[n:2 * n] = -g["B2"] * eta if bumpless else 0.0
     return xc
@@ -307,6 +319,6 @@ LAW = register(Law(
                   **{k: v for k, v in list(ad.TUNING_SPACE.items())[4:]}}, filter_rates=ad.filter_rates, code=ad.law_code,
     reference=Reference(raoftc_reference, raoftc_reference_initial_state, variants=(
         {"reading": "paper"}, {"regressor": "standard", "sigma": 0.5}, {"filter_init": "zero"},
-        {"fast_gains": "computed", "kp": 300.0, "kv": 30.0})),
+        {"filter_init": "bumpless"}, {"fast_gains": "computed", "kp": 300.0, "kv": 30.0})),
     description="the paper's robust adaptive output-feedback tracking controller, positions only",
     references="eqs. (33)-(41) of the paper; docs/fidelity.md"))

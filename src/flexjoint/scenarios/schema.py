@@ -330,7 +330,7 @@ class ControllerModel(_Strict):
     reading: Literal["paper", "implementable"] | None = None
     regressor: Literal["improved", "standard"] | None = None
     fast_gains: Literal["constant", "computed"] | None = None
-    filter_init: Literal["bumpless", "zero"] | None = None
+    filter_init: Literal["bumpless", "zero", "rest"] | None = None
     sigma: float | None = None
     h0dot: Literal["zero", "filter"] | None = None
     h0_filter: float | None = None
