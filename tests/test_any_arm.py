@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import tomllib
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -237,6 +238,38 @@ def test_ra_oftc_starts_at_rest_on_a_moving_reference_inside_the_effort_limits(a
             assert np.abs(r.e[r.t > 0.2]).max() < RMS_SHARE * AMPLITUDE
     assert np.all(peaks["rest"] <= 0.9), peaks                                       # inside the check's 90 %
     assert np.all(starts["bumpless"] == 0.0) and peaks["bumpless"].max() > 3.0, peaks   # the spike it avoids
+
+
+def test_a_run_past_the_effort_limits_is_reported_in_one_line(arm4, tmp_path):
+    """What the effort check does not predict is reported after the run: RA-OFTC on the hand-written arm moving
+    at 0.5 rad/s at t = 0 (its position-only filters take the arm to be at rest, F9a) passes the check and
+    applies 916 Nm at the 120 Nm shoulder; `flexjoint run` then warns in one line naming the joint, the peak and
+    the ratio, and still writes its files.  From rest on the same task there is no warning."""
+    from flexjoint.cli.main import main
+    from flexjoint.scenarios.run import effort_excess, load_scenario
+    from flexjoint.stability.tuning import dump_toml
+    d = task_data(str(arm4), controller="ra-oftc", J=ARM4_J, K=ARM4_K, name="arm4", T=0.05)
+    for qdot, out in ((0.0, "rest"), (0.5, "moving")):
+        d["initial"]["qdot"] = qdot
+        f = tmp_path / f"{out}.toml"
+        f.write_text(dump_toml(d))
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            assert main(["run", str(f), "--out", str(tmp_path / out)]) == 0
+        lines = [str(w.message) for w in caught if "effort limit" in str(w.message)]
+        assert (tmp_path / out / "signals.npz").is_file()
+        if qdot == 0.0:
+            assert lines == [], lines
+            continue
+        assert len(lines) == 1 and "\n" not in lines[0] and lines[0].startswith("the run applied "), lines
+        sc = load_scenario(str(f))
+        r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs())
+        peak = np.abs(r.u).max(axis=0) / np.asarray(sc.arm.effort_limit)
+        j = int(np.argmax(peak))
+        assert peak[j] > 5 and f"joint '{sc.arm.joint_names[j]}'" in lines[0] and f"{peak[j]:.3g} times" in lines[0]
+        assert effort_excess(sc, r) in lines[0]
+        r.u[:] = 0.0                                                     # inside every limit: nothing to say
+        assert effort_excess(sc, r) is None
 
 
 def test_off_the_reference_every_law_stays_inside_the_effort_limits_or_is_refused(arm4):

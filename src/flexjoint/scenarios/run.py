@@ -22,6 +22,32 @@ def load_scenario(scenario: str = "paper", set: dict | None = None):
     return build(data, source, base)
 
 
+def effort_excess(sc, r) -> str | None:
+    """One line when run ``r`` of scenario ``sc`` applied more torque than its arm's URDF effort limits (None
+    when it did not, or the arm gives none): the joint with the largest ratio, its peak and when.  The design
+    rules' effort check predicts the reference and the start (docs/controllers.md, 'Design rules'); a transient
+    they do not predict (an arm moving at t = 0 under a position-only law, gains written out, a disturbance)
+    is reported here, after the run, instead of passing silently."""
+    import numpy as np
+    arm = getattr(sc, "arm", None)
+    lim = np.asarray(getattr(arm, "effort_limit", ()) or (), float)
+    u = r.u                     # the law's torque (continuous), the held one after the actuator model (sampled)
+    if arm is None or lim.shape != (u.shape[1],) or u.shape[0] == 0:
+        return None
+    peak = np.abs(u).max(axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(lim > 0, peak / lim, 0.0)
+    j = int(np.nanargmax(ratio))
+    if not ratio[j] > 1.0:
+        return None
+    k = int(np.argmax(np.abs(u[:, j])))
+    names = getattr(arm, "joint_names", None) or [f"{i + 1}" for i in range(lim.size)]
+    return (f"the run applied {peak[j]:.4g} Nm at joint '{names[j]}' (t = {r.t[k]:.3g} s), {ratio[j]:.3g} times its "
+            f"URDF effort limit of {lim[j]:g} Nm, past what the design rules' check predicted (docs/controllers.md, "
+            f"'Design rules'); model the limit (actuators.torque_limit, with simulation.control_rate), or change the "
+            f"start or the gains")
+
+
 def run_scenario(scenario: str = "paper", set: dict | None = None):
     """Run a packaged scenario or a scenario file, as ``flexjoint run`` does, and return its SimResult::
 
@@ -29,8 +55,14 @@ def run_scenario(scenario: str = "paper", set: dict | None = None):
         r = run_scenario("paper", {"plant.stiffness": 3000.0})      # a key changed first
 
     The result's ``settings["scenario"]`` holds the scenario as run; ``table1_metrics(r,
-    load_scenario(name).reference.peak_amplitude())`` gives its metrics."""
+    load_scenario(name).reference.peak_amplitude())`` gives its metrics.  A run past its arm's URDF effort
+    limits warns in one line (:func:`effort_excess`)."""
     from ..simulation import simulate
+    import warnings
     sc = load_scenario(scenario, set)
-    return simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs(),
-                    settings={"scenario": sc.as_dict(), "controller": sc.controller.settings()})
+    r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs(),
+                 settings={"scenario": sc.as_dict(), "controller": sc.controller.settings()})
+    excess = effort_excess(sc, r)
+    if excess:
+        warnings.warn(excess, stacklevel=2)
+    return r
