@@ -98,6 +98,13 @@ def _f_const(x):
     return x * _K
 
 
+def _f_opts_py(x):
+    return x + 1.0
+
+
+_f_opts = None
+
+
 def test_fingerprint_covers_code_constants_and_frozen_globals_not_docstrings(monkeypatch):
     dep = (__name__, "_f_const")
     base = _cache.fingerprint(dep)
@@ -128,6 +135,23 @@ def test_fingerprint_covers_code_constants_and_frozen_globals_not_docstrings(mon
         _cache._function_fp(fn, h)
         fp.append(h.hexdigest())
     assert fp[0] == fp[1] and fp[0] != fp[2]
+
+
+def test_the_fingerprint_of_a_compiled_function_covers_its_decorator_options(monkeypatch):
+    """A compiled function's options are compiled in and live on its decorator line, in no code object:
+    making rk4_core release the GIL (nogil) once loaded the old machine code, which held it.  The same code
+    under other options has another fingerprint; the same options give the same one."""
+    import numba
+    mod = sys.modules[__name__]
+    fps = {}
+    for label, opts in (("plain", {}), ("nogil", {"nogil": True}), ("plain again", {}),
+                        ("error_model", {"error_model": "numpy"})):
+        monkeypatch.setattr(mod, "_f_opts", numba.njit(**opts)(_f_opts_py))
+        _cache._FP.clear()
+        fps[label] = _cache.fingerprint((__name__, "_f_opts"))
+    _cache._FP.clear()
+    assert fps["plain"] == fps["plain again"]
+    assert len({fps["plain"], fps["nogil"], fps["error_model"]}) == 3, fps
 
 
 def test_a_vanished_definition_has_no_fingerprint():

@@ -83,6 +83,11 @@ def test_paper_scenario_is_floquet_stable_and_conditions_hold():
     fr = closed_loop_floquet(sc.plant, sc.controller, sc.reference)
     assert fr.stable and fr.max_modulus < 0.2
     assert fr.multipliers.size == 12
+    # the period maps in two threads (the RK4 loop releases the GIL) or one: the same monodromy, bit for bit
+    one = closed_loop_floquet(sc.plant, sc.controller, sc.reference, workers=1)
+    two = closed_loop_floquet(sc.plant, sc.controller, sc.reference, workers=2)
+    np.testing.assert_array_equal(one.multipliers, two.multipliers)
+    np.testing.assert_array_equal(one.multipliers, fr.multipliers)
 
 
 def test_diverging_gains_are_flagged_unstable_by_floquet_about_a_settled_orbit():

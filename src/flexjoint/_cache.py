@@ -19,8 +19,10 @@ everything.  This cache instead records, with each compiled function, the
 
 A dependency is named by its module and top-level name; its *fingerprint* is a
 hash of its code objects (nested ones included, the docstring and line numbers
-left out) and of the values of the module-level constants they read (numba
-freezes those into the machine code).  A cached entry is used only if every
+left out), of the values of the module-level constants they read (numba
+freezes those into the machine code) and, for a compiled function, of its
+decorator's options (nogil, forceinline, inline, error_model: an edit of the
+decorator line alone changes no code object).  A cached entry is used only if every
 fingerprint still matches: an edit recompiles exactly the functions whose code
 depends on the edited definition, never more, and never serves stale code.
 
@@ -208,7 +210,11 @@ def fingerprint(dep) -> str | None:
                 h.update(Path(f).read_bytes())
                 fp = h.hexdigest()[:20]
         elif name in vars(mod):
-            obj = _unwrap(vars(mod)[name])
+            raw = vars(mod)[name]
+            opts = getattr(raw, "targetoptions", None)       # a dispatcher's options are compiled in too
+            if isinstance(opts, dict):                        # (nogil, forceinline, inline, error_model, _nrt)
+                h.update(repr(sorted((str(k), repr(v)) for k, v in opts.items())).encode())
+            obj = _unwrap(raw)
             if isinstance(obj, pytypes.FunctionType):
                 _function_fp(obj, h)
                 fp = h.hexdigest()[:20]

@@ -623,7 +623,7 @@ def _cmd_check(args) -> int:
     if not args.no_floquet:
         if reference_period(sc.reference) is not None:
             fr = closed_loop_floquet(sc.plant, sc.controller, sc.reference, x0=x0, nominal=sc.nominal,
-                                     dt=sc.model.simulation.dt)
+                                     dt=sc.model.simulation.dt, progress=True)
             if fr.diverged_at is not None:
                 print(f"Floquet test: UNSTABLE, the closed loop {where} diverges at t = {fr.diverged_at:.4g} s before "
                       "reaching a periodic steady state")

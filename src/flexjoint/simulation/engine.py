@@ -190,7 +190,7 @@ def work_size(pp) -> int:
     return py(work_layout)(*dims(pp)).size
 
 
-@njit(nrt=False)
+@njit(nrt=False, nogil=True)     # releases the GIL: independent runs side by side in threads (the Floquet maps)
 def rk4_core(PPs, lp, rp, bounds, steps, levels, dp, x, record_every, blowup,
              T_out, X_out, U_out, S_out, TAU_out, QD_out, w, xt, kk, sig, law_, kind_, n_, n_par_, n_mc_):
     """Integrate the closed loop on preallocated work arrays; returns (status, steps taken, failing state index,

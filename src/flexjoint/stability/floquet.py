@@ -19,33 +19,51 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def monodromy(period_map, x_star, idx=None, eps: float = 1e-6, scheme: str = "central", f0=None) -> np.ndarray:
+def monodromy(period_map, x_star, idx=None, eps: float = 1e-6, scheme: str = "central", f0=None,
+              tick=None, workers: int = 1) -> np.ndarray:
     """Jacobian of ``period_map`` at ``x_star`` on the coordinates ``idx``, by central differences (2 maps per
     coordinate) or forward ones (``scheme = "forward"``: 1 map per coordinate, and ``f0`` = period_map(x_star)
     when it is known).  With eps = 1e-6 the two agree to about 1e-6 relative on the closed loops here (the
-    paper scenario's largest multiplier: 0.0794782 forward, 0.0794781 central)."""
+    paper scenario's largest multiplier: 0.0794782 forward, 0.0794781 central).  ``tick()``, when given, is
+    called after each coordinate (a progress bar's update).  ``workers`` > 1 evaluates the columns in that many
+    threads (``period_map`` must be thread-safe: the engine's RK4 loop releases the GIL); the matrix is the
+    same, column for column."""
     x_star = np.asarray(x_star, float)
     idx = np.arange(x_star.size) if idx is None else np.asarray(idx)
     M = np.zeros((idx.size, idx.size))
     if scheme == "forward" and f0 is None:
         f0 = np.asarray(period_map(x_star))
-    for c, j in enumerate(idx):
+
+    def column(j):
         h = eps * max(1.0, abs(x_star[j]))
         xp = x_star.copy()
         xp[j] += h
         if scheme == "forward":
-            M[:, c] = (np.asarray(period_map(xp))[idx] - np.asarray(f0)[idx]) / h
-            continue
+            return (np.asarray(period_map(xp))[idx] - np.asarray(f0)[idx]) / h
         xm = x_star.copy()
         xm[j] -= h
-        M[:, c] = (np.asarray(period_map(xp))[idx] - np.asarray(period_map(xm))[idx]) / (2 * h)
+        return (np.asarray(period_map(xp))[idx] - np.asarray(period_map(xm))[idx]) / (2 * h)
+
+    if workers > 1:
+        from concurrent.futures import ThreadPoolExecutor
+        with ThreadPoolExecutor(workers) as ex:
+            cols = ex.map(column, idx)
+            for c, col in enumerate(cols):
+                M[:, c] = col
+                if tick is not None:
+                    tick()
+        return M
+    for c, j in enumerate(idx):
+        M[:, c] = column(j)
+        if tick is not None:
+            tick()
     return M
 
 
 def floquet_multipliers(period_map, x_star, idx=None, eps: float = 1e-6, scheme: str = "central",
-                        f0=None) -> np.ndarray:
+                        f0=None, tick=None, workers: int = 1) -> np.ndarray:
     """Eigenvalues of the monodromy matrix, largest modulus first."""
-    mu = np.linalg.eigvals(monodromy(period_map, x_star, idx, eps, scheme, f0))
+    mu = np.linalg.eigvals(monodromy(period_map, x_star, idx, eps, scheme, f0, tick, workers))
     return mu[np.argsort(-np.abs(mu))]
 
 
@@ -86,7 +104,8 @@ def reference_period(reference) -> float | None:
 
 
 def closed_loop_floquet(plant, controller, reference, *, settle: float = 3.0, dt: float | None = 1e-4,
-                        eps: float = 1e-6, x_star=None, x0=None, nominal=None) -> FloquetResult:
+                        eps: float = 1e-6, x_star=None, x0=None, nominal=None, progress: bool = False,
+                        workers: int | None = None) -> FloquetResult:
     """Floquet multipliers of the closed loop along the steady periodic response (no disturbance).
 
     ``x0``: the plant state the loop settles from (q, theta, q', theta'; a scenario's initial state, so that
@@ -94,8 +113,15 @@ def closed_loop_floquet(plant, controller, reference, *, settle: float = 3.0, dt
     law is built from, as in simulate.  ``dt``: the RK4 step (None: the run's automatic one).
     ``x_star``: linearise about this full state (plant + controller) instead of
     settling first, e.g. the steady state of other gains, to examine a loop
-    that would not settle.
+    that would not settle.  ``progress``: a bar on stderr over the settling and the period maps, which
+    on a 7-DOF arm at a small automatic step take minutes (the xArm7's 43 maps of 2 s at 1.4e-5 s: 6 min on
+    one core).  ``workers``: threads for the period maps (default: the machine's cores; the result is the
+    same for any number).
     """
+    import os
+    import sys
+
+    from tqdm import tqdm
     from ..simulation.disturbance import Disturbance
     from ..simulation.simulate import simulate
     period = reference_period(reference)
@@ -112,24 +138,30 @@ def closed_loop_floquet(plant, controller, reference, *, settle: float = 3.0, dt
         from ..simulation.stepsize import choose_dt
         dt = choose_dt(plant, controller, reference, quiet, T=T_settle, nominal=nominal,
                        x0=None if x0 is None else np.asarray(x0, float)[:plant.state_size]).dt
-    if x_star is None:
-        try:
-            r = simulate(plant, controller, reference, quiet, T=T_settle, dt=dt, record_every=10 ** 9, x0=x0,
-                         nominal=nominal)
-        except DivergenceError as exc:
-            return FloquetResult(np.array([]), period, np.array([]), float("nan"), diverged_at=exc.t)
-        x_star = r.x[-1].copy()
-    x_star = np.asarray(x_star, float)
     from ..controllers.registry import law_of_spec
     law = law_of_spec(controller)
     if law.freeze is None:
         raise ValueError(f"controller: {law.title} registers no frozen form (its adaptation held constant), "
                          "which the Floquet test needs")
-    frozen = law.freeze(controller)
-    # the periodic part of the state: the plant and the law's filter states (its adaptive estimates are frozen)
     rates = law.rates(controller.kernel(nominal or plant))
     npl = plant.state_size
-    idx = np.r_[np.arange(npl), npl + np.flatnonzero(rates > 0)]
+    idx = np.r_[np.arange(npl), npl + np.flatnonzero(rates > 0)]     # the plant and the law's filter states
+    maps = idx.size + 1
+    steps = (0 if x_star is not None else T_settle) / dt + maps * period / dt
+    bar = tqdm(total=maps + (x_star is None), unit="run", file=sys.stderr, disable=not progress,
+               desc=f"Floquet test: {'' if x_star is not None else f'{T_settle:g} s to settle, then '}{maps} period "
+                    f"maps of {period:g} s at dt = {dt:.3g} s ({steps:.3g} RK4 steps)")
+    if x_star is None:
+        try:
+            r = simulate(plant, controller, reference, quiet, T=T_settle, dt=dt, record_every=10 ** 9, x0=x0,
+                         nominal=nominal)
+        except DivergenceError as exc:
+            bar.close()
+            return FloquetResult(np.array([]), period, np.array([]), float("nan"), diverged_at=exc.t)
+        x_star = r.x[-1].copy()
+        bar.update()
+    x_star = np.asarray(x_star, float)
+    frozen = law.freeze(controller)       # the adaptive estimates frozen: the periodic part of the state is idx
 
     def period_map(x):
         try:
@@ -139,10 +171,16 @@ def closed_loop_floquet(plant, controller, reference, *, settle: float = 3.0, dt
             return np.full(x.size, np.inf)
 
     f0 = period_map(x_star)
+    bar.update()
     residual = float(np.max(np.abs(f0[idx] - x_star[idx])))
     if not np.isfinite(residual):
+        bar.close()
         return FloquetResult(np.array([]), period, x_star, residual, diverged_at=period)
-    mu = floquet_multipliers(period_map, x_star, idx, eps, "forward", f0)        # one map per coordinate
+    try:
+        mu = floquet_multipliers(period_map, x_star, idx, eps, "forward", f0, tick=bar.update,   # a map per state
+                                 workers=(os.cpu_count() or 1) if workers is None else workers)
+    finally:
+        bar.close()
     return FloquetResult(mu, period, x_star, residual)
 
 
