@@ -304,28 +304,36 @@ def test_off_the_reference_every_law_stays_inside_the_effort_limits_or_is_refuse
 
 def test_a_sampled_controller_too_slow_for_the_arm_is_refused():
     """(DR3a): at simulation.control_rate = 1 kHz the Panda's fastest joint (omega_f = 918 rad/s, omega_f Ts =
-    0.92) is beyond what RA-OFTC's and RAC's rules were measured to hold (0.8): both are refused in one line that
-    names the joint and the lowest rate, where before they diverged (measured: at 0.08 and 0.10 s).  At that
-    rate rounded up to one the plant's step divides (1250 Hz) both track; the composite law (its bound 1.0) and
-    PD+G (none) run at 1 kHz, and so does RA-OFTC on the 3-link arm (omega_f Ts = 0.65)."""
+    0.92) is beyond what RA-OFTC's and RAC's rules were measured to hold (0.6 and 0.8): both are refused in one
+    line that names the joint and the lowest rate (1529 and 1147 Hz), where before they diverged (measured: at
+    0.08 and 0.10 s).  At a rate above it that the plant's step divides (2000 and 1250 Hz) both track; the composite law (its bound 1.0) and
+    PD+G (none) run at 1 kHz, and so does RAC on the 3-link arm (omega_f Ts = 0.65), where RA-OFTC (its bound
+    0.6: it diverged on the xArm7 at 0.654) is refused and tracks at 1250 Hz (0.52)."""
     def task(robot, law, rate):
         d = task_data(robot, controller=law, T=1.5)
         d["simulation"].update(control_rate=rate, dt=1e-4)
         return d
-    for law in ("ra-oftc", "rac"):
+    for law, (lo, hi), fits in (("ra-oftc", (1500, 1600), 2000.0), ("rac", (1100, 1250), 1250.0)):
         with pytest.raises(ScenarioError) as exc:
             build(task("panda", law, 1000.0))
         msg = str(exc.value)
         assert "\n" not in msg and "simulation.control_rate = 1000 Hz" in msg and "joint 'panda_joint" in msg, msg
         low = float(msg.split("at least ")[1].split(" Hz")[0])
-        assert 1100 < low < 1250, msg
-        sc = build(task("panda", law, 1250.0))
+        assert lo < low < hi, msg
+        sc = build(task("panda", law, fits))
         r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs())
         assert np.abs(r.e[r.t > 1.0]).max() < RMS_SHARE * AMPLITUDE, law
-    for robot, law in (("panda", "spong-composite"), ("panda", "pd-gravity"), ("three-link", "ra-oftc")):
+    for robot, law in (("panda", "spong-composite"), ("panda", "pd-gravity"), ("three-link", "rac")):
         sc = build(task(robot, law, 1000.0))
         r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs())
         assert np.abs(r.e[r.t > 1.0]).max() < RMS_SHARE * AMPLITUDE, (robot, law)
+    with pytest.raises(ScenarioError) as exc:
+        build(task("three-link", "ra-oftc", 1000.0))
+    msg = str(exc.value)
+    assert "omega_f Ts = 0.65, above the 0.6 " in msg and 1000 < float(msg.split("at least ")[1].split(" Hz")[0]) < 1250
+    sc = build(task("three-link", "ra-oftc", 1250.0))
+    r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs())
+    assert np.abs(r.e[r.t > 1.0]).max() < RMS_SHARE * AMPLITUDE
 
 
 def test_flexjoint_run_with_only_the_law_named(arm4, tmp_path, capsys):

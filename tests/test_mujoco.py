@@ -167,6 +167,30 @@ def test_cli_run_on_mujoco(tmp_path):
     assert main(["run", "paper", "--out", str(tmp_path / "x"), "--control-rate", "2000"]) == 2
 
 
+def test_the_rules_design_for_the_mujoco_loops_rate(tmp_path, capsys):
+    """The MuJoCo loop samples the law at control_rate (default 10 kHz), so the design rules see that rate (DR3,
+    DR3a) from Python and from `flexjoint run --plant mujoco`: at 1 kHz the Panda's fastest joint (omega_f Ts =
+    0.90) is refused in one line for RA-OFTC, naming the setting, as our sampled loop refuses it; with the rules
+    blind to the rate, the xArm7's RA-OFTC diverged in the MuJoCo loop at 0.7 ms (its filters above the rate)."""
+    pytest.importorskip("pinocchio")
+    from flexjoint.cli.main import main
+    from flexjoint.scenarios.run import load_scenario
+    sc = load_scenario("panda-flexible", {"controller": {"kind": "ra-oftc"}, "simulation.T": 0.01})
+    unset = RAOFTC()
+    with pytest.raises(ValueError, match=r"at control_rate = 1000 Hz: omega_f Ts = 0\.90, above the 0\.6 ") as exc:
+        simulate(sc.plant, unset, sc.reference, None, T=0.01, dt=1e-4, x0=sc.x0, physics="mujoco", control_rate=1000.0)
+    assert "\n" not in str(exc.value)
+    out = tmp_path / "o"
+    assert main(["run", "panda-flexible", "--plant", "mujoco", "--control-rate", "1000", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "at --control-rate (the MuJoCo loop's) = 1000 Hz" in err[0] and not out.exists(), err
+    # a rate the arm allows: the filters are designed within it (DR3: A <= control_rate), from Python and the CLI
+    from flexjoint.scenarios.schema import build, packaged_data
+    cont = build(packaged_data("panda-flexible")).controller
+    at_rate = build(packaged_data("panda-flexible"), control_rate=2000.0).controller
+    assert min(np.atleast_1d(cont.A1)) > 2000.0 and max(np.atleast_1d(at_rate.A1)) == 2000.0
+
+
 def test_a_plain_callable_reference_runs_as_the_bound_one(plant, ref):
     r1 = simulate_mujoco(plant, RAC.section6(), ref, None, T=0.01, control_rate=1e3)
     r2 = simulate_mujoco(plant, RAC.section6(), lambda t: ref(t), None, T=0.01, control_rate=1e3)

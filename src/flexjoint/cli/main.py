@@ -483,7 +483,11 @@ def _cmd_run(args) -> int:
                          f"the scenario key simulation.control_rate (--set simulation.control_rate="
                          f"{args.control_rate:g})")
     check_out_dir(args.out)
-    sc = _load_for_run(args.scenario, args.set, args.method)
+    rate = None
+    if args.plant == "mujoco":              # the rules design for the rate the MuJoCo loop samples at (DR3, DR3a)
+        from ..simulation.mujoco_plant import CONTROL_RATE_DEFAULT
+        rate = args.control_rate or CONTROL_RATE_DEFAULT
+    sc = _load_for_run(args.scenario, args.set, args.method, control_rate=rate)
     s = sc.model.simulation
     if args.plant == "mujoco" and s.method == "dopri5":
         what = "--method dopri5" if args.method else 'simulation.method = "dopri5"'
@@ -571,7 +575,7 @@ def _scenario_data(name):
     raise ScenarioError(f"scenario: no such file {name!r} (packaged: {', '.join(all_packaged())})")
 
 
-def _load_for_run(name, sets, method=None):
+def _load_for_run(name, sets, method=None, control_rate=None):
     """The scenario of ``flexjoint run``: --set applied, then --method; --method dopri5 drops the scenario's
     fixed simulation.dt (the pair chooses its own steps) and says so in one line on stderr."""
     from ..scenarios.schema import build, set_path
@@ -584,7 +588,7 @@ def _load_for_run(name, sets, method=None):
             print(f"flexjoint run: --method dopri5 chooses its own steps: the scenario's simulation.dt = "
                   f"{sim['dt']:g} s is not used", file=sys.stderr)
             data = dict(data, simulation={k: v for k, v in sim.items() if k != "dt"})
-    return build(data, source, base)
+    return build(data, source, base, control_rate=control_rate)
 
 
 def _load_with_overrides(name, sets, controller=None):

@@ -79,6 +79,8 @@ class DesignPoint:
     T: float | None = None
     x0: np.ndarray | None = None
     control_rate: float | None = None
+    #: where the rate comes from, for the messages: the scenario key, or the MuJoCo loop's --control-rate
+    rate_name: str = "simulation.control_rate"
 
     @property
     def n(self) -> int:
@@ -207,14 +209,15 @@ class DesignPoint:
         return np.abs((self.M + np.diag(self.J)) @ (w * w * e + 2.0 * w * de))
 
 
-def design_point(plant, q0=None, reference=None, T=None, x0=None, control_rate=None) -> DesignPoint:
+def design_point(plant, q0=None, reference=None, T=None, x0=None, control_rate=None,
+                 rate_name: str = "simulation.control_rate") -> DesignPoint:
     """The DesignPoint of ``plant`` at the start pose ``q0`` (default: x0's q, else q = 0, simulate's default
     start)."""
     n = plant.n
     if q0 is None:
         q0 = np.zeros(n) if x0 is None else np.asarray(x0, float)[:n]
     return DesignPoint(plant, np.asarray(q0, float).copy(), reference, T,
-                       None if x0 is None else np.asarray(x0, float)[:4 * n].copy(), control_rate)
+                       None if x0 is None else np.asarray(x0, float)[:4 * n].copy(), control_rate, rate_name)
 
 
 def unset(spec) -> list[str]:
@@ -268,9 +271,9 @@ def check_sampling(title: str, d: DesignPoint, limit: float | None) -> None:
     names = getattr(arm, "joint_names", None)
     joint = repr(names[i]) if names is not None and len(names) == d.n else str(i + 1)
     raise ValueError(f"controller: {title}'s design rule cannot control joint {joint}'s fast frequency "
-                     f"{float(d.omega_f[i]):.4g} rad/s (DR1) at simulation.control_rate = {float(d.control_rate):g} "
+                     f"{float(d.omega_f[i]):.4g} rad/s (DR1) at {d.rate_name} = {float(d.control_rate):g} "
                      f"Hz: omega_f Ts = {ratio:.2f}, above the {limit:g} up to which it was measured to hold; raise "
-                     f"simulation.control_rate to at least {float(d.omega_f[i]) / limit:.4g} Hz, or give "
+                     f"{d.rate_name} to at least {float(d.omega_f[i]) / limit:.4g} Hz, or give "
                      "controller.gains (docs/controllers.md, 'Design rules')")
 
 
@@ -299,17 +302,19 @@ def check_tracking(title: str, d: DesignPoint) -> None:
                   "of the amplitude (docs/controllers.md, 'Out of the box')", stacklevel=3)
 
 
-def resolve(spec, plant, q0=None, reference=None, T=None, x0=None, control_rate=None):
+def resolve(spec, plant, q0=None, reference=None, T=None, x0=None, control_rate=None,
+            rate_name: str = "simulation.control_rate"):
     """``spec`` with every gain it leaves unset (None) set by its law's design rule for ``plant`` (the model the
     law is built from) at the start pose ``q0``; the rule's torque check refuses (ValueError, one line) a
     reference that the arm's effort limits cannot follow.  A spec with nothing unset, or a law without a rule,
-    is returned as it is."""
+    is returned as it is.  ``control_rate``: the rate (Hz) of a sampled controller, ours or the MuJoCo loop's
+    (``rate_name`` names its setting in the messages)."""
     from .registry import law_of_spec
     law = law_of_spec(spec)
     missing = unset(spec)
     if law.design is None or not missing:
         return spec
-    d = design_point(plant, q0, reference, T, x0, control_rate)
+    d = design_point(plant, q0, reference, T, x0, control_rate, rate_name)
     gains = law.design(spec, d)
     out = replace(spec, **{k: _plain(v) for k, v in gains.items() if k in missing})
     start = None

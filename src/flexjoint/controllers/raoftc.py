@@ -32,6 +32,11 @@ from .registry import Law, Reference, register
 SECTION6_FILTERS = dict(A1=1000.0, B1=1000.0, A2=1000.0, B2=1000.0)
 
 
+#: (DR3a) RA-OFTC's own bound on omega_f,max Ts, below RAC's (adaptive.SAMPLE_LIMIT): on example-robot-data's
+#: xArm7 (K = 2e4, J = 0.05, the task's sines) RA-OFTC diverged in the sampled loop at 0.654, 0.692 and 0.756
+#: (18.5, 17.5 and 16 kHz; RAC tracked at 0.756) and tracked at 0.630 and 0.605 (19.2 and 20 kHz)
+SAMPLE_LIMIT = 0.6
+
 #: the law's filter starts (docs/fidelity.md, R7 and F9a): the filters' own two, and ``rest``, bumpless from the
 #: e'(0) of an arm at rest (v1(0) = q_d'(0): q'(0) = 0), v2(0) = 0
 INIT_REST = 2
@@ -313,7 +318,7 @@ LAW = register(Law(
     name="ra-oftc", title="RA-OFTC", spec=RAOFTC, kernel=raoftc_kernel, writes_trig=True, state_size=ad.state_size,
     packed_size=ad.packed_size, signals=ad.SIGNALS, initial_state=raoftc_initial_state, full_state=False,
     state_blocks=ad.STATE_BLOCKS, freeze=ad.freeze, conditions=_conditions, design=design,
-    start_torque=ad.start_torque, sample_limit=ad.SAMPLE_LIMIT,
+    start_torque=ad.start_torque, sample_limit=SAMPLE_LIMIT,
     tuning_space={**{k: v for k, v in list(ad.TUNING_SPACE.items())[:4]},
                   "controller.gains.A1|controller.gains.B1|controller.gains.A2|controller.gains.B2": (0.05, 5.0),
                   **{k: v for k, v in list(ad.TUNING_SPACE.items())[4:]}}, filter_rates=ad.filter_rates, code=ad.law_code,

@@ -745,8 +745,11 @@ def _later_problems(data: dict, err: ValidationError, source, base_dir) -> list[
     return []
 
 
-def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> Scenario:
-    """Validate a scenario dict and build its objects; raises ScenarioError (one line per problem)."""
+def build(data: dict, source: str = "<dict>", base_dir: Path | None = None,
+          control_rate: float | None = None) -> Scenario:
+    """Validate a scenario dict and build its objects; raises ScenarioError (one line per problem).
+    ``control_rate``: the rate (Hz) of a controller sampled outside our engine (`flexjoint run --plant mujoco`),
+    which the design rules then see (DR3, DR3a) where the scenario sets no simulation.control_rate."""
     from ..models.plant import FlexibleJointPlant
     from ..models.two_link import two_link
     from ..simulation.disturbance import Disturbance, Pulse
@@ -956,7 +959,11 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None) -> S
         if spec is not None and plant is not None and x0 is not None and ref is not None and T_ok:
             from ..controllers.design import resolve, unset
             if unset(spec):
-                spec = resolve(spec, nominal or plant, x0=x0, reference=ref, T=s.T, control_rate=s.control_rate)
+                rate, name = s.control_rate, "simulation.control_rate"
+                if rate is None and control_rate is not None:
+                    rate, name = control_rate, "--control-rate (the MuJoCo loop's)"
+                spec = resolve(spec, nominal or plant, x0=x0, reference=ref, T=s.T, control_rate=rate,
+                               rate_name=name)
                 spec.kernel(nominal or plant)
     with bad.section():
         if not T_ok:

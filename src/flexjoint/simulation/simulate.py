@@ -117,9 +117,13 @@ def simulate(plant, controller, reference, disturbance: Disturbance | None = Non
         xs = None if x0 is None else np.asarray(x0, float)[:plant.state_size]
         if xs is not None and (xs.shape != (plant.state_size,) or not np.all(np.isfinite(xs))):
             xs = None                # refused below, in its own words
+        rate, rate_name = control_rate or (None if sampled is None else sampled.rate), "simulation.control_rate"
+        if physics == "mujoco":          # the MuJoCo loop samples the controller: the rules see its rate (DR3, DR3a)
+            from .mujoco_plant import CONTROL_RATE_DEFAULT
+            rate, rate_name = control_rate or CONTROL_RATE_DEFAULT, "control_rate"
         controller = resolve(controller, nominal or plant, x0=plant.rest_state(np.zeros(n)) if xs is None else xs,
                              reference=reference if getattr(reference, "n", n) == n else None, T=T,
-                             control_rate=control_rate or (None if sampled is None else sampled.rate))
+                             control_rate=rate, rate_name=rate_name)
     if method == "rk4" and atol is not None:
         raise ValueError("simulation.atol: only method='dopri5' takes atol (RK4's automatic step follows rtol)")
     if method == "rk4" and keep_steps:
