@@ -192,3 +192,19 @@ def test_sampled_realism_loop_meets_one_microradian_at_its_step(law):
     assert np.all(np.abs(r.u) <= np.asarray(limit) * (1 + 1e-12))
     assert np.max(np.abs(r.q - ref.q)) < 1e-6
     assert np.max(np.abs(r.q - r0.q[::10])) > 1e-5     # and it changes the motion
+
+
+def test_a_sampled_scenario_without_dt_is_told_a_step_that_fits():
+    """simulation.control_rate without simulation.dt: one line that names a plant step dividing 1 / control_rate
+    (at most 1e-4 s), printed so that it is accepted as written (3 kHz: 8.33333333333e-05, four steps a sample)."""
+    d = packaged_data("paper")
+    d["simulation"].pop("dt", None)
+    for rate, steps in ((3000.0, 4), (16000.0, 1), (1000.0, 10)):
+        d = set_path(d, "simulation.control_rate", rate)
+        with pytest.raises(ScenarioError) as exc:
+            build(d)
+        msg = str(exc.value)
+        assert "\n" not in msg and msg.startswith("simulation.dt: sampled-data control needs the plant step set"), msg
+        assert msg.endswith(f"(1 / control_rate / {steps})"), msg
+        dt = float(msg.split("simulation.dt = ")[1].split(" ")[0])
+        assert dt <= 1e-4 and build(set_path(d, "simulation.dt", dt)).model.simulation.dt == dt

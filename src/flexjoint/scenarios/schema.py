@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import functools
+import math
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -1019,8 +1020,11 @@ def build(data: dict, source: str = "<dict>", base_dir: Path | None = None,
                 acts.pack(n)
             sampled = Sampled(s.control_rate, s.delay, sens, acts, s.discretisation)
             if s.dt is None:
-                raise ScenarioError("simulation.dt: sampled-data control needs the plant step set "
-                                    "(a divisor of 1 / control_rate)")
+                Ts = 1.0 / float(s.control_rate)
+                k = max(1, math.ceil(Ts / 1e-4 - 1e-9))
+                raise ScenarioError(f"simulation.dt: sampled-data control needs the plant step set, a divisor of "
+                                    f"1 / control_rate = {Ts:g} s: for example simulation.dt = {Ts / k:.12g} "
+                                    f"(1 / control_rate / {k})")
             if dist is not None and T_ok:
                 sampled.check(s.dt, [0.0, *dist.edges(s.T), *[t for t, _ in changes], s.T])
     mm = m.metrics
