@@ -367,17 +367,9 @@ def simulate_data(args) -> dict:
     return set_path(d, "simulation.dt", float(args.dt)) if args.dt is not None else d
 
 
-def _warn_effort(sc, r) -> None:
-    """One warning line when the run went past its arm's URDF effort limits (scenarios/run.py::effort_excess)."""
-    import warnings
-    from ..scenarios.run import effort_excess
-    excess = effort_excess(sc, r)
-    if excess:
-        warnings.warn(excess, stacklevel=2)
-
-
 def _cmd_simulate(args) -> int:
     from ..metrics.kernels import compile_beside
+    from ..scenarios.run import warn_effort_excess
     from ..metrics.table1 import format_metrics, table1_metrics, to_jsonable
     from ..report.outputs import NULL_NOTE, check_out_dir, dumps, staged
     from ..scenarios.schema import build
@@ -392,7 +384,7 @@ def _cmd_simulate(args) -> int:
     compile_beside()                   # cold cache: the metrics compile on a second core while the engine does
     r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs())
     m = table1_metrics(r, sc.reference.peak_amplitude(), sc.metric_settings())
-    _warn_effort(sc, r)
+    warn_effort_excess(sc, r)
     with staged(Path(args.out)) as (tmp, _):
         r.to_csv(tmp / "signals.csv")
         r.to_npz(tmp / "signals.npz")
@@ -472,6 +464,7 @@ def _cmd_scenarios(args) -> int:
 
 def _cmd_run(args) -> int:
     from ..metrics.kernels import compile_beside
+    from ..scenarios.run import warn_effort_excess
     from ..metrics.table1 import format_metrics, table1_metrics
     from ..report.run import write_run_outputs
     from ..simulation import simulate
@@ -505,7 +498,7 @@ def _cmd_run(args) -> int:
                  physics=args.plant, control_rate=args.control_rate, progress=args.plant == "mujoco",
                  settings={"scenario": sc.as_dict(), "controller": sc.controller.settings()})
     m = table1_metrics(r, sc.reference.peak_amplitude(), sc.metric_settings())
-    _warn_effort(sc, r)
+    warn_effort_excess(sc, r)
     written = write_run_outputs(sc, r, m, Path(args.out))
     print("\n".join(format_metrics(m)))
     print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)

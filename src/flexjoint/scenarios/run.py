@@ -58,11 +58,17 @@ def run_scenario(scenario: str = "paper", set: dict | None = None):
     load_scenario(name).reference.peak_amplitude())`` gives its metrics.  A run past its arm's URDF effort
     limits warns in one line (:func:`effort_excess`)."""
     from ..simulation import simulate
-    import warnings
     sc = load_scenario(scenario, set)
     r = simulate(sc.plant, sc.controller, sc.reference, sc.disturbance, **sc.simulate_kwargs(),
                  settings={"scenario": sc.as_dict(), "controller": sc.controller.settings()})
+    warn_effort_excess(sc, r)
+    return r
+
+
+def warn_effort_excess(sc, r) -> None:
+    """The line of :func:`effort_excess` as a warning, when there is one (run_scenario, flexjoint run and
+    simulate)."""
+    import warnings
     excess = effort_excess(sc, r)
     if excess:
-        warnings.warn(excess, stacklevel=2)
-    return r
+        warnings.warn(excess, stacklevel=3)
